@@ -1,0 +1,1 @@
+"""fcu: the autopilot process (estimator, cascaded control, modes, arming, MAVLink endpoint)."""

@@ -1,0 +1,1 @@
+"""gcs: ground tooling (launcher, fly/mission/params CLI, telemetry, replay, plots, gestures)."""

@@ -1,0 +1,1 @@
+"""logs: MCAP recording of all traffic, crash-tolerant reading, replay, conversion, plots."""

@@ -1,0 +1,1 @@
+"""sim: the quadcopter physics process (paper model, airframes, sensors, HIL lockstep server)."""

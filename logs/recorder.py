@@ -1,0 +1,409 @@
+"""FlightRecorder: the one MCAP writer of a quadsitl run, cheap enough for the packet path.
+
+The public calls (`mavlink`, `truth`, ...) only validate and append a small tuple to a
+queue (well under a microsecond for `mavlink`). A shipper thread hands the queue, every
+`ship_interval_s` of wall time, to a `RecordingSink` that does the real work (MCAP records,
+pymavlink decoding to JSON, Foxglove conversion, zstd) and closes a chunk at least once per
+`flush_interval_s` of wall time, so a SIGKILL loses at most about that much.
+
+Two backends:
+- ``"process"`` (default): the sink runs in a child Python process fed through a pipe, so the
+  decoding and compression use the other core instead of the recording process's GIL. If the
+  recording process is SIGKILLed the child sees end-of-file and still writes a complete file
+  (footer included) from everything it received.
+- ``"thread"``: the sink runs in the shipper thread of this process (simple, no child, costs
+  GIL time).
+
+Times are sim time in microseconds (`time_us`); MCAP log_time is
+``start_epoch_us * 1000 + time_us * 1000`` ns, so the file follows sim time.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import math
+import os
+import pickle
+import struct
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Mapping
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from logs.sink import (
+    OP_CONTROLLER,
+    OP_EVENT,
+    OP_FLUSH,
+    OP_GESTURE,
+    OP_HOME,
+    OP_IMAGE,
+    OP_MAVLINK,
+    OP_STATUSTEXT,
+    OP_TRUTH,
+    RecordingSink,
+)
+
+_DIRECTIONS = frozenset(("rx", "tx"))
+_LEN = struct.Struct("<I")
+_REPLY_TIMEOUT_S = 30.0
+
+
+class RecorderError(RuntimeError):
+    """The recorder cannot write (closed, worker died, disk error)."""
+
+
+def _plain(value: Any) -> Any:
+    """Snapshot a value into plain, immutable-by-copy Python data (numpy -> lists/floats)."""
+    if isinstance(value, float | int | str | bool) or value is None:
+        return value
+    tolist = getattr(value, "tolist", None)
+    if tolist is not None:  # numpy array or scalar: copies
+        return tolist()
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, bytes | bytearray):
+        return bytes(value).hex()
+    if hasattr(value, "__dataclass_fields__"):
+        return {k: _plain(getattr(value, k)) for k in value.__dataclass_fields__}
+    if hasattr(value, "value") and hasattr(value, "name"):  # enum
+        return value.name
+    raise TypeError(f"cannot record value of type {type(value).__name__}: {value!r}")
+
+
+def _mapping(values: Any, what: str) -> dict[str, Any]:
+    if hasattr(values, "__dataclass_fields__"):
+        return _plain(values)
+    if not isinstance(values, Mapping):
+        raise TypeError(f"{what} must be a mapping, got {type(values).__name__}")
+    return _plain(values)
+
+
+def _check_time(time_us: Any) -> int:
+    try:
+        t = int(time_us)
+    except (TypeError, ValueError, OverflowError):
+        raise TypeError(
+            f"time_us must be an integer number of microseconds, got {time_us!r}"
+        ) from None
+    if t < 0 or t != time_us:
+        raise ValueError(f"time_us must be a non-negative integer, got {time_us!r}")
+    return t
+
+
+class FlightRecorder:
+    """Records one run to one MCAP file. Thread-safe; use as a context manager or `close()`.
+
+    `stats` (dict): messages per topic, decode errors, bytes; live for the thread backend,
+    refreshed at each `flush()`/`close()` for the process backend.
+    """
+
+    def __init__(
+        self,
+        path: Path | str,
+        *,
+        start_epoch_us: int,
+        flush_interval_s: float = 1.0,
+        metadata: dict[str, str] | None = None,
+        backend: str = "process",
+        ship_interval_s: float = 0.05,
+    ) -> None:
+        if not (isinstance(flush_interval_s, int | float) and 0 < flush_interval_s <= 1.0):
+            raise ValueError(f"flush_interval_s must be in (0, 1] s, got {flush_interval_s!r}")
+        if backend not in ("process", "thread"):
+            raise ValueError(f"backend must be 'process' or 'thread', got {backend!r}")
+        start_epoch_us = _check_time(start_epoch_us)
+        self.path = Path(path)
+        if self.path.is_dir():
+            raise ValueError(f"{self.path} is a directory; use FlightRecorder.in_folder()")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.start_epoch_us = start_epoch_us
+        self.flush_interval_s = float(flush_interval_s)
+        self.backend = backend
+        self._ship_interval_s = min(float(ship_interval_s), self.flush_interval_s / 2)
+        self._queue: collections.deque[tuple] = collections.deque()
+        self._known_links: set[tuple[str, str]] = set()
+        self._lock = threading.Lock()  # serialises sink / pipe access
+        self._closed = False
+        self._error: BaseException | None = None
+        self._stats: dict[str, Any] = {
+            "messages": {},
+            "total_messages": 0,
+            "decode_errors": 0,
+            "bytes": 0,
+        }
+        self._sink: RecordingSink | None = None
+        self._proc: subprocess.Popen[bytes] | None = None
+        config = {
+            "path": os.fspath(self.path),
+            "start_epoch_us": start_epoch_us,
+            "metadata": dict(metadata or {}),
+            "flush_interval_s": self.flush_interval_s,
+        }
+        if backend == "thread":
+            self._sink = RecordingSink(self.path, start_epoch_us=start_epoch_us, metadata=metadata)
+        else:
+            self._proc = self._start_worker(config)
+        self._last_flush = time.monotonic()
+        self._wake = threading.Event()
+        self._shipper = threading.Thread(
+            target=self._ship_loop, name="flight-recorder", daemon=True
+        )
+        self._shipper.start()
+
+    @classmethod
+    def in_folder(
+        cls, folder: Path | str = "flights", *, start_epoch_us: int | None = None, **kw: Any
+    ) -> FlightRecorder:
+        """A recorder writing ``<folder>/<UTC start time>.mcap`` (suffix added if taken)."""
+        if start_epoch_us is None:
+            start_epoch_us = time.time_ns() // 1000
+        stamp = datetime.fromtimestamp(start_epoch_us / 1e6, UTC).strftime("%Y-%m-%dT%H-%M-%SZ")
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        n = 0
+        while True:  # claim the name atomically so two recorders never share a file
+            path = folder / (f"{stamp}.mcap" if n == 0 else f"{stamp}-{n}.mcap")
+            try:
+                with open(path, "xb"):
+                    break
+            except FileExistsError:
+                n += 1
+        return cls(path, start_epoch_us=start_epoch_us, **kw)
+
+    # -- hot path -----------------------------------------------------------------------
+    def mavlink(self, time_us: int, link: str, direction: str, peer: str, raw: bytes) -> None:
+        """Record one MAVLink frame exactly as on the wire (`raw`), on `link` in `direction`.
+
+        `direction` is "rx" (received by this process) or "tx" (sent); `peer` is the remote
+        address ("127.0.0.1:14550"). Goes to /mavlink/<link>/<direction> and, decoded by
+        pymavlink, to /mavlink/decoded/<MSG_NAME>.
+        """
+        if type(time_us) is not int or time_us < 0:
+            time_us = _check_time(time_us)
+        if (link, direction) not in self._known_links:
+            self._check_link(link, direction)
+        if type(raw) is not bytes:
+            if not isinstance(raw, bytearray | memoryview):
+                raise TypeError(f"raw must be bytes, got {type(raw).__name__}")
+            raw = bytes(raw)
+        if self._closed:
+            raise RecorderError("recorder is closed")
+        self._queue.append((OP_MAVLINK, time_us, link, direction, peer, raw))
+
+    def _check_link(self, link: str, direction: str) -> None:
+        if direction not in _DIRECTIONS:
+            raise ValueError(f"direction must be 'rx' or 'tx', got {direction!r}")
+        if not isinstance(link, str) or not link or "/" in link or link != link.strip():
+            raise ValueError(f"link must be a non-empty name without '/' or spaces, got {link!r}")
+        self._known_links.add((link, direction))
+
+    # -- other channels -----------------------------------------------------------------
+    def _put(self, op: tuple) -> None:
+        if self._closed:
+            raise RecorderError("recorder is closed")
+        self._queue.append(op)
+
+    def set_home(self, lat_deg: float, lon_deg: float, alt_m: float) -> None:
+        """Home (WGS-84 deg, m AMSL) that NED truth positions are offsets from (for the map)."""
+        lat, lon, alt = float(lat_deg), float(lon_deg), float(alt_m)
+        if not (-90 <= lat <= 90 and -180 <= lon <= 180 and math.isfinite(alt)):
+            raise ValueError(f"invalid home lat/lon/alt: {lat_deg!r}, {lon_deg!r}, {alt_m!r}")
+        self._put((OP_HOME, lat, lon, alt))
+
+    def truth(self, time_us: int, truth: Mapping[str, Any]) -> None:
+        """Sim ground truth (pos_ned_m, vel_ned_m_s, q_wxyz, omega_frd_rad_s, ...) -> /sim/truth
+        plus Foxglove /tf, /sim/pose and (with home or lat_deg/lon_deg keys) /sim/fix in ENU/FLU.
+        """
+        self._put((OP_TRUTH, _check_time(time_us), _mapping(truth, "truth")))
+
+    def controller(self, time_us: int, name: str, values: Mapping[str, Any]) -> None:
+        """Controller internals (setpoints, PID terms) -> /fcu/<name>."""
+        if not isinstance(name, str) or not name.strip("/") or any(c.isspace() for c in name):
+            raise ValueError(f"controller name must be a non-empty topic name, got {name!r}")
+        self._put(
+            (OP_CONTROLLER, _check_time(time_us), name.strip("/"), _mapping(values, "values"))
+        )
+
+    def event(self, time_us: int, kind: str, values: Mapping[str, Any] | None = None) -> None:
+        """A discrete event (kind "mode", "arm", "disarm", "failsafe", ...) -> /events."""
+        if not isinstance(kind, str) or not kind:
+            raise ValueError(f"event kind must be a non-empty string, got {kind!r}")
+        self._put((OP_EVENT, _check_time(time_us), kind, _mapping(values or {}, "values")))
+
+    def statustext(self, time_us: int, severity: int, text: str) -> None:
+        """A STATUSTEXT (MAV_SEVERITY 0..7) -> /log as foxglove.Log."""
+        if not isinstance(severity, int) or not 0 <= severity <= 7:
+            raise ValueError(f"severity must be a MAV_SEVERITY 0..7, got {severity!r}")
+        if isinstance(text, bytes | bytearray):
+            text = bytes(text).decode("utf-8", "replace")
+        if not isinstance(text, str):
+            raise TypeError(f"text must be str, got {type(text).__name__}")
+        self._put((OP_STATUSTEXT, _check_time(time_us), severity, text.rstrip("\x00")))
+
+    def gesture(self, time_us: int, values: Mapping[str, Any]) -> None:
+        """Gesture pipeline output (observation, gesture, setpoint) -> /gcs/gesture."""
+        self._put((OP_GESTURE, _check_time(time_us), _mapping(values, "values")))
+
+    def image(self, time_us: int, jpeg: bytes, frame_id: str, fmt: str = "jpeg") -> None:
+        """A compressed camera frame -> /camera/<frame_id> as foxglove.CompressedImage."""
+        if not isinstance(jpeg, bytes | bytearray | memoryview) or len(jpeg) == 0:
+            raise ValueError("image data must be non-empty bytes")
+        if not isinstance(frame_id, str) or not frame_id or "/" in frame_id:
+            raise ValueError(f"frame_id must be a non-empty name without '/', got {frame_id!r}")
+        self._put((OP_IMAGE, _check_time(time_us), bytes(jpeg), frame_id, fmt))
+
+    # -- shipping -----------------------------------------------------------------------
+    def _drain(self) -> list[tuple]:
+        q = self._queue
+        n = len(q)
+        popleft = q.popleft
+        return [popleft() for _ in range(n)]
+
+    def _ship(self, *, force_flush: bool) -> None:
+        """Hand everything queued to the sink; flush if due (or forced). Caller holds lock."""
+        if self._error is not None:
+            self._queue.clear()
+            return
+        batch = self._drain()
+        now = time.monotonic()
+        flush = force_flush or now - self._last_flush >= self.flush_interval_s
+        try:
+            if self._sink is not None:
+                if batch:
+                    self._sink.apply(batch)
+                if flush:
+                    self._sink.flush()
+                    self._stats = self._sink.stats()
+            else:
+                if batch:
+                    self._send(batch)
+                if force_flush:
+                    self._send([(OP_FLUSH,)])
+                    self._stats = self._reply()
+            if flush:
+                self._last_flush = now
+        except BaseException as exc:  # keep the flight going; report at flush/close
+            self._error = exc
+
+    def _ship_loop(self) -> None:
+        while not self._closed:
+            self._wake.wait(self._ship_interval_s)
+            self._wake.clear()
+            if self._closed:
+                break
+            with self._lock:
+                if not self._closed:
+                    self._ship(force_flush=False)
+
+    def flush(self) -> None:
+        """Write everything recorded so far through to the file (a chunk boundary)."""
+        with self._lock:
+            if self._closed:
+                return
+            self._ship(force_flush=True)
+        self._raise_error()
+
+    def close(self) -> None:
+        """Flush, write the MCAP summary and footer, and stop. Idempotent."""
+        with self._lock:
+            if self._closed:
+                return
+            self._ship(force_flush=False)
+            self._closed = True
+            self._wake.set()
+            try:
+                if self._sink is not None:
+                    self._sink.close()
+                    self._stats = self._sink.stats()
+                elif self._proc is not None:
+                    self._stop_worker()
+            except BaseException as exc:
+                self._error = self._error or exc
+        self._shipper.join(timeout=5)
+        self._raise_error()
+
+    def _raise_error(self) -> None:
+        if self._error is not None:
+            raise RecorderError(f"recording to {self.path} failed: {self._error}") from self._error
+
+    def __enter__(self) -> FlightRecorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:  # best effort: never leave a worker behind
+        proc = getattr(self, "_proc", None)
+        if proc is not None and proc.poll() is None and proc.stdin is not None:
+            with contextlib.suppress(OSError):
+                proc.stdin.close()
+
+    @property
+    def stats(self) -> dict[str, Any]:
+        """Messages written per topic, decode errors, bytes (see class docstring)."""
+        out = dict(self._stats)
+        out["queued"] = len(self._queue)
+        return out
+
+    # -- worker process -----------------------------------------------------------------
+    @staticmethod
+    def _start_worker(config: dict[str, Any]) -> subprocess.Popen[bytes]:
+        root = str(Path(__file__).resolve().parent.parent)
+        env = dict(os.environ)
+        env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "logs.recorder_worker"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            env=env,
+            cwd=root,
+        )
+        blob = pickle.dumps(config, protocol=pickle.HIGHEST_PROTOCOL)
+        assert proc.stdin is not None
+        proc.stdin.write(_LEN.pack(len(blob)) + blob)
+        proc.stdin.flush()
+        return proc
+
+    def _send(self, ops: list[tuple]) -> None:
+        assert self._proc is not None and self._proc.stdin is not None
+        blob = pickle.dumps(ops, protocol=pickle.HIGHEST_PROTOCOL)
+        try:
+            self._proc.stdin.write(_LEN.pack(len(blob)) + blob)
+            self._proc.stdin.flush()
+        except (BrokenPipeError, OSError) as exc:
+            raise RecorderError(f"recorder worker exited (code {self._proc.poll()})") from exc
+
+    def _reply(self) -> dict[str, Any]:
+        assert self._proc is not None and self._proc.stdout is not None
+        head = self._proc.stdout.read(_LEN.size)
+        if len(head) < _LEN.size:
+            raise RecorderError(f"recorder worker exited (code {self._proc.wait(5)})")
+        (n,) = _LEN.unpack(head)
+        reply = pickle.loads(self._proc.stdout.read(n))
+        if "error" in reply:
+            raise RecorderError(reply["error"])
+        return reply
+
+    def _stop_worker(self) -> None:
+        assert self._proc is not None and self._proc.stdin is not None
+        with contextlib.suppress(OSError):
+            self._proc.stdin.close()
+        try:
+            if self._error is None:
+                self._stats = self._reply()
+            code = self._proc.wait(timeout=_REPLY_TIMEOUT_S)
+        finally:
+            if self._proc.poll() is None:
+                self._proc.kill()
+                self._proc.wait()
+            if self._proc.stdout is not None:
+                self._proc.stdout.close()
+        if code != 0:
+            raise RecorderError(f"recorder worker exited with code {code}")

@@ -1,0 +1,112 @@
+"""Child process of `FlightRecorder(backend="process")`: runs the `RecordingSink`.
+
+Protocol on stdin: frames of ``<u32 little-endian length><pickle>``; the first is the config
+dict, every next one a list of operations (`logs.sink.OP_*`). `OP_FLUSH` and `OP_STATS` are
+answered on stdout with one frame holding the stats dict. The chunk is closed at least once
+per ``flush_interval_s`` of wall time while data arrives. At end of input (parent closed the
+pipe, or died) the file is finished with its summary and footer.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import pickle
+import select
+import signal
+import struct
+import sys
+import time
+
+from logs.sink import OP_FLUSH, OP_STATS, RecordingSink
+
+_LEN = struct.Struct("<I")
+
+
+class _FrameReader:
+    """Reads length-prefixed frames from a file descriptor, with a timeout."""
+
+    def __init__(self, fd: int) -> None:
+        self.fd = fd
+        self.buf = bytearray()
+        self.eof = False
+
+    def frames(self) -> list[bytes]:
+        out = []
+        while len(self.buf) >= _LEN.size:
+            (n,) = _LEN.unpack_from(self.buf)
+            if len(self.buf) < _LEN.size + n:
+                break
+            out.append(bytes(self.buf[_LEN.size : _LEN.size + n]))
+            del self.buf[: _LEN.size + n]
+        return out
+
+    def fill(self, timeout_s: float | None) -> None:
+        ready, _, _ = select.select([self.fd], [], [], timeout_s)
+        if ready:
+            chunk = os.read(self.fd, 1 << 20)
+            if chunk:
+                self.buf += chunk
+            else:
+                self.eof = True
+
+
+def _reply(obj: dict) -> None:
+    blob = pickle.dumps(obj)
+    sys.stdout.buffer.write(_LEN.pack(len(blob)) + blob)
+    sys.stdout.buffer.flush()
+
+
+def main() -> int:
+    """Run until stdin closes; exit 0 when the MCAP file was finished cleanly."""
+    # Ctrl-C / SIGTERM to the process group are the parent's business: it closes the pipe and
+    # this process then finishes the file. Only SIGKILL stops it early (losing <= 1 s).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    reader = _FrameReader(sys.stdin.fileno())
+    first = reader.frames()
+    while not first and not reader.eof:
+        reader.fill(None)
+        first = reader.frames()
+    if not first:
+        return 2
+    config = pickle.loads(first[0])
+    pending = first[1:]
+    sink = RecordingSink(
+        config["path"], start_epoch_us=config["start_epoch_us"], metadata=config.get("metadata")
+    )
+    interval = float(config.get("flush_interval_s", 1.0))
+    last_flush = time.monotonic()
+    dirty = False
+    try:
+        while True:
+            for blob in pending:
+                ops = pickle.loads(blob)
+                control = [op for op in ops if op[0] in (OP_FLUSH, OP_STATS)]
+                data = [op for op in ops if op[0] not in (OP_FLUSH, OP_STATS)] if control else ops
+                if data:
+                    sink.apply(data)
+                    dirty = True
+                for op in control:
+                    if op[0] == OP_FLUSH:
+                        sink.flush()
+                        last_flush, dirty = time.monotonic(), False
+                    _reply(sink.stats())
+            pending = []
+            now = time.monotonic()
+            if dirty and now - last_flush >= interval:
+                sink.flush()
+                last_flush, dirty = now, False
+            if reader.eof:
+                break
+            reader.fill(max(0.0, interval - (now - last_flush)) if dirty else None)
+            pending = reader.frames()
+    finally:
+        sink.close()
+    with contextlib.suppress(OSError):  # parent gone: the file is complete anyway
+        _reply(sink.stats())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

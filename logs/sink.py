@@ -1,0 +1,330 @@
+"""The MCAP writing core: turns recorder operations into MCAP channels and messages.
+
+`RecordingSink` owns the `mcap.writer.Writer`. It is driven by batches of operation tuples
+(see the ``OP_*`` constants) so the same code runs inside the recording process or in a
+separate worker process (see `logs.recorder`). No threads, no clock: callers decide when to
+flush. Times in operations are sim time in microseconds; MCAP log_time is
+``start_epoch_us * 1000 + time_us * 1000`` nanoseconds.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections import defaultdict
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import orjson
+from mcap.writer import CompressionType, Writer
+
+from logs import foxglove_schemas as fox
+from logs import frames
+from logs.mavlink_json import FrameDecodeError, FrameDecoder, message_schema
+
+# Operation codes (first element of every operation tuple).
+OP_MAVLINK = 0  # (OP, time_us, link, direction, peer, raw)
+OP_TRUTH = 1  # (OP, time_us, values)
+OP_CONTROLLER = 2  # (OP, time_us, name, values)
+OP_EVENT = 3  # (OP, time_us, kind, values)
+OP_STATUSTEXT = 4  # (OP, time_us, severity, text)
+OP_GESTURE = 5  # (OP, time_us, values)
+OP_IMAGE = 6  # (OP, time_us, data, frame_id, fmt)
+OP_HOME = 7  # (OP, lat_deg, lon_deg, alt_m)
+OP_FLUSH = 8  # (OP,)  worker protocol only
+OP_STATS = 9  # (OP,)  worker protocol only
+
+#: Message encoding of raw MAVLink channels (schemaless: data is the exact frame bytes).
+RAW_ENCODING = "mavlink"
+PROFILE = "quadsitl"
+WORLD_FRAME = "map"  # ENU
+BODY_FRAME = "base_link"  # FLU
+MCAP_CHUNK_SIZE = 4 * 1024 * 1024  # flushes close chunks long before this size
+
+_JSON_OPTS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
+
+
+def dumps(value: Any) -> bytes:
+    """JSON-encode for MCAP (compact; numpy arrays/scalars allowed; NaN -> null)."""
+    return orjson.dumps(value, option=_JSON_OPTS)
+
+
+def _infer_schema(title: str, sample: Mapping[str, Any]) -> dict[str, Any]:
+    """A permissive JSON schema describing the keys of the first message on a channel."""
+
+    def kind(v: Any) -> dict[str, Any]:
+        if isinstance(v, bool):
+            return {"type": "boolean"}
+        if isinstance(v, int):
+            return {"type": "integer"}
+        if isinstance(v, float):
+            return {"type": ["number", "null"]}
+        if isinstance(v, str):
+            return {"type": "string"}
+        if isinstance(v, list | tuple):
+            return {"type": "array", "items": kind(v[0]) if v else {}}
+        if isinstance(v, Mapping):
+            return {"type": "object", "properties": {str(k): kind(x) for k, x in v.items()}}
+        if v is None:
+            return {}
+        return {"type": ["number", "array", "null"]}  # numpy values
+
+    return {
+        "title": title,
+        "type": "object",
+        "additionalProperties": True,
+        "properties": {str(k): kind(v) for k, v in sample.items()},
+    }
+
+
+def _finalize_chunk(writer: Writer) -> None:
+    """Close the open chunk and push it to the file.
+
+    `Writer.flush()` is public since mcap 1.3; older releases only have the name-mangled
+    private `__finalize_chunk`, used here and nowhere else.
+    """
+    flush = getattr(writer, "flush", None)
+    if flush is not None:
+        flush()
+    else:  # pragma: no cover - mcap < 1.3
+        writer._Writer__finalize_chunk()  # type: ignore[attr-defined]
+
+
+class RecordingSink:
+    """Writes one MCAP file from operation batches. Single-threaded; call `close()` once."""
+
+    def __init__(
+        self, path: Path | str, *, start_epoch_us: int, metadata: Mapping[str, str] | None = None
+    ) -> None:
+        self.path = Path(path)
+        self.start_epoch_ns = int(start_epoch_us) * 1000
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._stream = open(self.path, "wb", buffering=1 << 20)  # noqa: SIM115 - see close()
+        self._writer = Writer(
+            self._stream, chunk_size=MCAP_CHUNK_SIZE, compression=CompressionType.ZSTD
+        )
+        self._writer.start(profile=PROFILE, library="quadsitl.logs")
+        meta = {"start_epoch_us": str(int(start_epoch_us)), "time_base": "sim"}
+        meta.update({str(k): str(v) for k, v in (metadata or {}).items()})
+        self._writer.add_metadata("quadsitl", meta)
+        self._decoder = FrameDecoder()
+        self._schemas: dict[str, int] = {}
+        self._raw_channels: dict[tuple[str, str, str], int] = {}
+        self._json_channels: dict[str, int] = {}
+        self._home: tuple[float, float, float] | None = None
+        self.counts: dict[str, int] = defaultdict(int)
+        self.decode_errors = 0
+        self._closed = False
+
+    # -- registration -------------------------------------------------------------------
+    def _schema(self, name: str, data: bytes) -> int:
+        sid = self._schemas.get(name)
+        if sid is None:
+            sid = self._writer.register_schema(name, "jsonschema", data)
+            self._schemas[name] = sid
+        return sid
+
+    def _json_channel(self, topic: str, schema_name: str, schema: dict[str, Any] | None) -> int:
+        cid = self._json_channels.get(topic)
+        if cid is None:
+            data = fox.schema_bytes(schema_name) if schema is None else dumps(schema)
+            cid = self._writer.register_channel(topic, "json", self._schema(schema_name, data))
+            self._json_channels[topic] = cid
+        return cid
+
+    def _raw_channel(self, link: str, direction: str, peer: str) -> int:
+        key = (link, direction, peer)
+        cid = self._raw_channels.get(key)
+        if cid is None:
+            cid = self._writer.register_channel(
+                f"/mavlink/{link}/{direction}",
+                RAW_ENCODING,
+                0,
+                {"link": link, "direction": direction, "peer": peer, "protocol": "mavlink"},
+            )
+            self._raw_channels[key] = cid
+        return cid
+
+    def _write(self, cid: int, topic: str, log_ns: int, data: bytes) -> None:
+        self._writer.add_message(cid, log_ns, data, log_ns)
+        self.counts[topic] += 1
+
+    def _write_json(
+        self, topic: str, schema_name: str, schema: dict[str, Any] | None, log_ns: int, value: Any
+    ) -> None:
+        cid = self._json_channel(topic, schema_name, schema)
+        self._writer.add_message(cid, log_ns, dumps(value), log_ns)
+        self.counts[topic] += 1
+
+    # -- operations ---------------------------------------------------------------------
+    def apply(self, ops: Iterable[tuple]) -> None:
+        """Write a batch of operations, in order."""
+        for op in ops:
+            code = op[0]
+            if code == OP_MAVLINK:
+                self._mavlink(*op[1:])
+            elif code == OP_TRUTH:
+                self._truth(op[1], op[2])
+            elif code == OP_CONTROLLER:
+                name = op[2]
+                self._write_json(
+                    f"/fcu/{name}",
+                    f"quadsitl.fcu.{name}",
+                    None
+                    if f"/fcu/{name}" in self._json_channels
+                    else _infer_schema(f"quadsitl.fcu.{name}", op[3]),
+                    self._log_ns(op[1]),
+                    op[3],
+                )
+            elif code == OP_EVENT:
+                value = {"kind": op[2], **op[3]}
+                self._write_json(
+                    "/events", "quadsitl.Event", _EVENT_SCHEMA, self._log_ns(op[1]), value
+                )
+            elif code == OP_STATUSTEXT:
+                log_ns = self._log_ns(op[1])
+                msg = fox.log(
+                    fox.time_ns_to_stamp(log_ns), fox.mav_severity_to_log_level(op[2]), op[3], "fcu"
+                )
+                self._write_json("/log", "foxglove.Log", None, log_ns, msg)
+            elif code == OP_GESTURE:
+                self._write_json(
+                    "/gcs/gesture",
+                    "quadsitl.Gesture",
+                    None
+                    if "/gcs/gesture" in self._json_channels
+                    else _infer_schema("quadsitl.Gesture", op[2]),
+                    self._log_ns(op[1]),
+                    op[2],
+                )
+            elif code == OP_IMAGE:
+                log_ns = self._log_ns(op[1])
+                msg = fox.compressed_image(fox.time_ns_to_stamp(log_ns), op[3], op[2], op[4])
+                self._write_json(f"/camera/{op[3]}", "foxglove.CompressedImage", None, log_ns, msg)
+            elif code == OP_HOME:
+                self._home = (float(op[1]), float(op[2]), float(op[3]))
+                self._writer.add_metadata(
+                    "home",
+                    {
+                        "lat_deg": repr(self._home[0]),
+                        "lon_deg": repr(self._home[1]),
+                        "alt_m": repr(self._home[2]),
+                    },
+                )
+            else:
+                raise ValueError(f"unknown recorder operation {code!r}")
+
+    def _log_ns(self, time_us: int) -> int:
+        return self.start_epoch_ns + time_us * 1000
+
+    def _mavlink(self, time_us: int, link: str, direction: str, peer: str, raw: bytes) -> None:
+        log_ns = self.start_epoch_ns + time_us * 1000
+        topic = f"/mavlink/{link}/{direction}"
+        self._write(self._raw_channel(link, direction, peer), topic, log_ns, raw)
+        try:
+            name, fields = self._decoder.decode(raw)
+        except FrameDecodeError:
+            self.decode_errors += 1
+            return
+        fields["header"]["link"] = link
+        fields["header"]["direction"] = direction
+        topic = f"/mavlink/decoded/{name}"
+        cid = self._json_channels.get(topic)
+        if cid is None:
+            schema = message_schema(name)
+            schema["properties"]["header"]["properties"].update(
+                {"link": {"type": "string"}, "direction": {"type": "string"}}
+            )
+            cid = self._json_channel(topic, f"mavlink.{name}", schema)
+        self._write(cid, topic, log_ns, dumps(fields))
+
+    def _truth(self, time_us: int, values: Mapping[str, Any]) -> None:
+        log_ns = self._log_ns(time_us)
+        self._write_json(
+            "/sim/truth",
+            "quadsitl.SimTruth",
+            None
+            if "/sim/truth" in self._json_channels
+            else _infer_schema("quadsitl.SimTruth", values),
+            log_ns,
+            values,
+        )
+        pos = values.get("pos_ned_m")
+        q = values.get("q_wxyz")
+        if pos is None or q is None:
+            return
+        try:
+            pos_enu = frames.ned_to_enu(pos)
+            q_enu = frames.quat_ned_frd_to_enu_flu(q)
+        except (ValueError, TypeError):
+            return  # truth JSON is kept; no Foxglove pose for an invalid attitude
+        stamp = fox.time_ns_to_stamp(log_ns)
+        self._write_json(
+            "/tf",
+            "foxglove.FrameTransform",
+            None,
+            log_ns,
+            fox.frame_transform(stamp, WORLD_FRAME, BODY_FRAME, pos_enu, q_enu),
+        )
+        self._write_json(
+            "/sim/pose",
+            "foxglove.PoseInFrame",
+            None,
+            log_ns,
+            fox.pose_in_frame(stamp, WORLD_FRAME, pos_enu, q_enu),
+        )
+        if "lat_deg" in values and "lon_deg" in values:
+            lat, lon = float(values["lat_deg"]), float(values["lon_deg"])
+            alt = float(values.get("alt_m", math.nan))
+        elif self._home is not None:
+            lat, lon, alt = frames.ned_to_geodetic(pos, *self._home)
+        else:
+            return
+        self._write_json(
+            "/sim/fix",
+            "foxglove.LocationFix",
+            None,
+            log_ns,
+            fox.location_fix(stamp, BODY_FRAME, lat, lon, alt),
+        )
+
+    # -- lifecycle ----------------------------------------------------------------------
+    def flush(self) -> None:
+        """Close the current chunk and write it through to the OS (survives SIGKILL)."""
+        if self._closed:
+            return
+        _finalize_chunk(self._writer)
+        self._stream.flush()
+
+    def close(self) -> None:
+        """Write the summary and footer, close the file. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        self._writer.finish()
+        self._stream.flush()
+        self._stream.close()
+
+    def stats(self) -> dict[str, Any]:
+        """Messages written per topic, decode errors and bytes written so far."""
+        try:
+            size = self.path.stat().st_size if self._closed else self._stream.tell()
+        except (OSError, ValueError):
+            size = 0
+        return {
+            "messages": dict(self.counts),
+            "total_messages": sum(self.counts.values()),
+            "decode_errors": self.decode_errors,
+            "bytes": int(size),
+            "path": os.fspath(self.path),
+        }
+
+
+_EVENT_SCHEMA: dict[str, Any] = {
+    "title": "quadsitl.Event",
+    "description": "Mode changes, arming and other discrete events; `kind` says which.",
+    "type": "object",
+    "additionalProperties": True,
+    "properties": {"kind": {"type": "string"}},
+}

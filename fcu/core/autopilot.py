@@ -1,0 +1,580 @@
+"""The autopilot core: one `step` per HIL_SENSOR, commands from protocol handlers.
+
+Pure: no sockets, no clock (time is `SensorFrame.time_us`), no global RNG; the only I/O is the
+parameter store's own persistence. Per step: estimator -> failsafes -> flight mode (position /
+altitude controllers) -> attitude -> rate -> mixer -> motor shaping -> land detector.
+Commands never raise: bad input returns DENIED/FAILED before reaching a controller.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+from fcu.core.arming import ArmingInputs, arm_failures, prearm_failures
+from fcu.core.commands import CommandResult, PilotInput, Severity
+from fcu.core.config import FcuConfig
+from fcu.core.control.altitude import AltitudeController
+from fcu.core.control.attitude import AttitudeController
+from fcu.core.control.mixer import Mixer
+from fcu.core.control.motor_output import MotorOutput, SpoolState
+from fcu.core.control.position import PositionController
+from fcu.core.control.rate import RateController
+from fcu.core.estimator.estimator import Estimator
+from fcu.core.estimator.geodesy import lla_to_ne_m
+from fcu.core.failsafe import BatteryMonitor, FailsafeAction, FailsafeEvent, GcsFailsafe
+from fcu.core.geometry import Quat, Vec3, quat_from_euler, tilt_rad
+from fcu.core.land_detector import LandDetector
+from fcu.core.modes import MODE_CLASSES, CopterMode, FlightMode, ModeContext, Setpoints
+from fcu.core.modes.guided import GuidedMode, GuidedSubmode
+from fcu.core.modes.rtl import RtlMode, RtlPhase
+from fcu.core.params import ParameterStore
+from fcu.core.sensors import SensorFrame
+from fcu.core.status import (
+    BatteryState,
+    GpsState,
+    HomePosition,
+    LandedState,
+    MavState,
+    MotorOutputs,
+    VehicleStatus,
+)
+
+DEFAULT_DT_S = 1.0 / 400.0
+MIN_DT_S = 0.0005
+MAX_DT_S = 0.02
+STATUSTEXT_QUEUE = 64
+
+
+class Autopilot:
+    """ArduCopter-like flight controller core for a quad (X or +)."""
+
+    def __init__(self, params: ParameterStore, *, frame: str = "X") -> None:
+        if frame not in ("X", "x", "+"):
+            raise ValueError(f"frame must be 'X' or '+', got {frame!r}")
+        self.params = params
+        self.frame = "X" if frame in ("X", "x") else "+"
+        try:
+            params.set("FRAME_TYPE", 1 if self.frame == "X" else 0, save=False)
+        except Exception:
+            pass
+        cfg = FcuConfig.from_params(params, self.frame)
+        self.cfg = cfg
+        self.estimator = Estimator(cfg.estimator)
+        self.rate_ctl = RateController(cfg.rate_roll, cfg.rate_pitch, cfg.rate_yaw)
+        self.att_ctl = AttitudeController(cfg.attitude)
+        self.alt_ctl = AltitudeController(cfg.altitude, cfg.throttle_hover)
+        self.pos_ctl = PositionController(cfg.position)
+        self.mixer = Mixer(self.frame)
+        self.motors = MotorOutput(cfg.motors)
+        self.land_detector = LandDetector()
+        self.battery = BatteryMonitor()
+        self.gcs_failsafe = GcsFailsafe()
+        self.armed = False
+        self._time_us: int | None = None
+        self._steps = 0
+        self._statustext: deque[tuple[int, str]] = deque(maxlen=STATUSTEXT_QUEUE)
+        self._home: HomePosition | None = None
+        self._home_lla_pending: tuple[float, float, float] | None = None
+        self._disarm_timer_s = 0.0
+        self._imu_seen = self._baro_seen_us = self._mag_seen_us = -(10**12)
+        self._pilot = PilotInput()
+        self.ctx = ModeContext(cfg, self.pos_ctl, self.alt_ctl, self.estimator.state)
+        self._modes: dict[CopterMode, FlightMode] = {}
+        self._mode: FlightMode = self._get_mode(CopterMode.STABILIZE)
+        self._mode.init()
+        self._sp = Setpoints()
+        self._rate_sp: Vec3 = (0.0, 0.0, 0.0)
+        self._q_sp: Quat = (1.0, 0.0, 0.0, 0.0)
+        self._outputs = MotorOutputs((0.0, 0.0, 0.0, 0.0), False)
+        params.subscribe(self._on_param_change)
+
+    # ------------------------------------------------------------------------------------------
+    def _on_param_change(self, name: str, value: float) -> None:
+        cfg = FcuConfig.from_params(self.params, self.frame)
+        self.cfg = cfg
+        self.ctx.cfg = cfg
+        self.estimator.configure(cfg.estimator)
+        self.rate_ctl.set_gains(cfg.rate_roll, cfg.rate_pitch, cfg.rate_yaw)
+        self.att_ctl.set_gains(cfg.attitude)
+        self.alt_ctl.set_gains(cfg.altitude)
+        self.pos_ctl.set_gains(cfg.position)
+        self.motors.set_shaping(cfg.motors)
+        if name == "MOT_THST_HOVER":
+            self.alt_ctl.throttle_hover = float(value)
+        if name == "FRAME_TYPE" and not self.armed:
+            self.frame = "X" if int(value) == 1 else "+"
+            self.mixer = Mixer(self.frame)
+
+    def _get_mode(self, number: CopterMode) -> FlightMode:
+        mode = self._modes.get(number)
+        if mode is None:
+            mode = MODE_CLASSES[number](self.ctx)
+            self._modes[number] = mode
+        return mode
+
+    def _text(self, severity: Severity, text: str) -> None:
+        self._statustext.append((int(severity), text[:50]))
+
+    # ------------------------------------------------------------------------------------------
+    def step(self, frame: SensorFrame) -> MotorOutputs:
+        """Run one control cycle on a sensor frame; returns the motor commands."""
+        if not isinstance(frame, SensorFrame) or not isinstance(frame.time_us, int):
+            return self._outputs
+        t = frame.time_us
+        if self._time_us is None:
+            dt = DEFAULT_DT_S
+        else:
+            if t <= self._time_us:
+                return self._outputs  # duplicate or out-of-order frame: ignore
+            dt = min(MAX_DT_S, max(MIN_DT_S, (t - self._time_us) * 1e-6))
+        self._time_us = t
+        self._steps += 1
+        cfg = self.cfg
+        nav = self.estimator.update(frame, dt)
+        if frame.imu is not None:
+            self._imu_seen = t
+        if frame.baro is not None:
+            self._baro_seen_us = t
+        if frame.mag is not None:
+            self._mag_seen_us = t
+        if frame.battery is not None:
+            b = frame.battery
+            self.battery.sample(b.voltage_v, b.current_a, b.remaining_pct)
+            if self.battery.voltage_v is not None:
+                self.motors.update_battery(self.battery.voltage_v, dt)
+        if self._home is not None and self._home.pos_ned_m is None and self.estimator.origin:
+            self._home = self._make_home(self._home.lat_deg, self._home.lon_deg,
+                                         self._home.alt_amsl_m)  # fmt: skip
+        ctx = self.ctx
+        ctx.nav = nav
+        ctx.time_us = t
+        ctx.armed = self.armed
+        ctx.landed = self.land_detector.landed
+        ctx.tilt_cos = math.cos(tilt_rad(nav.q_wxyz))
+        ctx.pilot = self._pilot
+        ctx.home_ned_m = self._home.pos_ned_m if self._home is not None else None
+        self._run_failsafes(t, dt)
+        sp = self._mode.run(dt)
+        self._sp = sp
+        if ctx.disarm_requested is not None:
+            self._do_disarm(ctx.disarm_requested)
+            ctx.disarm_requested = None
+        # --- attitude -> rate -> mixer -> motors ---
+        q_sp = (
+            sp.q_sp
+            if sp.q_sp is not None
+            else quat_from_euler(sp.roll_rad, sp.pitch_rad, sp.yaw_rad)
+        )
+        self._q_sp = q_sp
+        rate_sp = self.att_ctl.update(nav.q_wxyz, q_sp, sp.yaw_rate_rad_s)
+        self._rate_sp = rate_sp
+        last = self.mixer.last
+        flying = self.armed and sp.spool_up
+        if not flying or ctx.landed:
+            self.rate_ctl.relax_integrators()
+        rp_sat = last.limit_roll_pitch or last.limit_throttle_upper
+        torque = self.rate_ctl.update(
+            nav.omega_frd_rad_s, rate_sp, dt, saturated=(rp_sat, rp_sat, last.limit_yaw)
+        )
+        mix = self.mixer.mix(torque[0], torque[1], torque[2], sp.throttle if flying else 0.0)
+        ctx.limit_lower = mix.limit_throttle_lower
+        ctx.limit_upper = mix.limit_throttle_upper
+        cmds = self.motors.output(mix.thrust_norm, armed=self.armed, want_flight=flying, dt_s=dt)
+        spooled = self.motors.spool_state is SpoolState.THROTTLE_UNLIMITED
+        landed = self.land_detector.update(
+            armed=self.armed, throttle=sp.throttle if flying else 0.0,
+            throttle_hover=self.alt_ctl.throttle_hover, spooled_up=spooled,
+            limit_lower=mix.limit_throttle_lower, accel_ned_m_s2=nav.accel_ned_m_s2,
+            vel_d_m_s=nav.vel_ned_m_s[2], dt_s=dt,
+        )  # fmt: skip
+        if (
+            self.armed and spooled and not landed and not self._mode.has_manual_throttle
+            and ctx.tilt_cos > 0.985
+        ):  # fmt: skip
+            self.alt_ctl.learn_hover(sp.throttle * ctx.tilt_cos, -nav.vel_ned_m_s[2], dt)
+        self._auto_disarm(dt, landed)
+        del cfg
+        self._outputs = MotorOutputs(cmds, self.armed)
+        return self._outputs
+
+    def _auto_disarm(self, dt: float, landed: bool) -> None:
+        """Disarm after DISARM_DELAY s on the ground with throttle down (ArduCopter)."""
+        if not self.armed or self.cfg.disarm_delay_s <= 0.0:
+            self._disarm_timer_s = 0.0
+            return
+        mode = self._mode
+        if mode.has_manual_throttle:
+            idle = landed and self._pilot.throttle <= 0.0
+        else:
+            idle = landed and not self._sp.spool_up
+        self._disarm_timer_s = self._disarm_timer_s + dt if idle else 0.0
+        if self._disarm_timer_s >= self.cfg.disarm_delay_s:
+            self._do_disarm("auto-disarm")
+
+    def _run_failsafes(self, t: int, dt: float) -> None:
+        cfg = self.cfg
+        if cfg.batt_monitor > 0:
+            ev = self.battery.update(
+                dt, low_v=cfg.batt_low_volt_v, crit_v=cfg.batt_crt_volt_v,
+                timer_s=cfg.batt_low_timer_s, low_act=cfg.batt_fs_low_act,
+                crit_act=cfg.batt_fs_crt_act,
+            )  # fmt: skip
+            if ev is not None:
+                self._handle_failsafe(ev)
+        ev = self.gcs_failsafe.update(
+            t, enable=cfg.fs_gcs_enable, timeout_s=cfg.fs_gcs_timeout_s, armed=self.armed
+        )
+        if ev is not None:
+            self._handle_failsafe(ev)
+
+    def _handle_failsafe(self, ev: FailsafeEvent) -> None:
+        self._text(Severity.CRITICAL, ev.text)
+        if not self.armed or ev.action is FailsafeAction.NONE:
+            return
+        if ev.action is FailsafeAction.TERMINATE:
+            self._do_disarm("failsafe terminate")
+            return
+        if self.land_detector.landed:
+            self._do_disarm(f"{ev.kind} failsafe while landed")
+            return
+        if (
+            ev.action is FailsafeAction.RTL
+            and self._switch_mode(CopterMode.RTL, announce=False) is CommandResult.ACCEPTED
+        ):
+            return
+        if self._mode.number is not CopterMode.LAND:
+            self._switch_mode(CopterMode.LAND, announce=False)
+
+    # --- commands --------------------------------------------------------------------------------
+    def _arming_inputs(self) -> ArmingInputs:
+        t = self._time_us if self._time_us is not None else 0
+        nav = self.estimator.state
+        stale = 500_000
+        fs = self.battery.level
+        return ArmingInputs(
+            armed=self.armed,
+            arming_check=self.cfg.arming_check,
+            attitude_ok=self._time_us is not None and nav.health.attitude_ok,
+            vert_ok=nav.health.vert_ok,
+            horiz_pos_ok=nav.health.horiz_pos_ok,
+            imu_present=self._time_us is not None and t - self._imu_seen <= stale,
+            baro_present=t - self._baro_seen_us <= stale or self.cfg.estimator.use_truth,
+            mag_present=t - self._mag_seen_us <= stale or self.cfg.estimator.use_truth,
+            gps_fix_type=self.estimator.gps_fix_type,
+            mode_name=self._mode.name,
+            mode_allows_arming=self._mode.allows_arming,
+            mode_requires_position=self._mode.requires_position,
+            battery_voltage_v=self.battery.voltage_v,
+            batt_arm_volt_v=self.cfg.batt_arm_volt_v,
+            battery_failsafe=fs,
+            gcs_failsafe=self.gcs_failsafe.active,
+        )
+
+    def prearm_failures(self) -> list[str]:
+        """Current pre-arm failure texts (what arming would report)."""
+        return prearm_failures(self._arming_inputs())
+
+    def arm(self, *, force: bool = False) -> CommandResult:
+        """Arm the motors; without `force` every check must pass (reasons go to STATUSTEXT)."""
+        x = self._arming_inputs()
+        if self.armed:
+            self._text(Severity.CRITICAL, "Arm: Already armed")
+            return CommandResult.FAILED
+        if not force:
+            failures = prearm_failures(x) + arm_failures(x)
+            if failures:
+                for f in failures:
+                    self._text(Severity.CRITICAL, f)
+                return CommandResult.FAILED
+        self.armed = True
+        nav = self.estimator.state
+        if self._home is None and nav.origin_set and math.isfinite(nav.lat_deg):
+            self._home = self._make_home(nav.lat_deg, nav.lon_deg, nav.alt_amsl_m)
+            self.ctx.home_ned_m = self._home.pos_ned_m
+        self.rate_ctl.reset()
+        self.alt_ctl.relax(nav.pos_ned_m[2])
+        self.pos_ctl.reset((nav.pos_ned_m[0], nav.pos_ned_m[1]))
+        self._disarm_timer_s = 0.0
+        self._mode.yaw_sp_rad = nav.euler_rad[2]
+        self.ctx.armed = True
+        if force:
+            self._text(Severity.WARNING, "Arm: checks skipped (forced)")
+        return CommandResult.ACCEPTED
+
+    def disarm(self, *, force: bool = False) -> CommandResult:
+        """Disarm; refused in the air unless forced (MAVLink param2 = 21196)."""
+        if not self.armed:
+            return CommandResult.ACCEPTED
+        if not force and not self.land_detector.landed:
+            self._text(Severity.CRITICAL, "Arm: Disarm refused, vehicle flying")
+            return CommandResult.FAILED
+        self._do_disarm("forced" if force else "command")
+        return CommandResult.ACCEPTED
+
+    def _do_disarm(self, reason: str) -> None:
+        if not self.armed:
+            return
+        self.armed = False
+        self.ctx.armed = False
+        self._disarm_timer_s = 0.0
+        self._text(Severity.INFO, f"Disarming motors ({reason})")
+        if self.cfg.hover_learn == 2:
+            h = round(self.alt_ctl.throttle_hover, 4)
+            d = self.params.definition("MOT_THST_HOVER")
+            if d.min <= h <= d.max and abs(h - self.params.get("MOT_THST_HOVER")) > 1e-4:
+                self.params.set("MOT_THST_HOVER", h)
+
+    def set_mode(self, mode: int) -> CommandResult:
+        """Change flight mode by ArduCopter number."""
+        if isinstance(mode, bool) or not isinstance(mode, int):
+            try:
+                if isinstance(mode, float) and mode.is_integer():
+                    mode = int(mode)
+                else:
+                    return CommandResult.DENIED
+            except (TypeError, ValueError):
+                return CommandResult.DENIED
+        try:
+            number = CopterMode(mode)
+        except ValueError:
+            self._text(Severity.WARNING, f"Mode change to {mode} failed: unknown mode")
+            return CommandResult.DENIED
+        return self._switch_mode(number)
+
+    def _switch_mode(self, number: CopterMode, *, announce: bool = True) -> CommandResult:
+        if number is self._mode.number:
+            return CommandResult.ACCEPTED
+        if number not in MODE_CLASSES:
+            self._text(Severity.WARNING, f"Mode change to {number.name} failed: unsupported")
+            return CommandResult.UNSUPPORTED
+        new = self._get_mode(number)
+        nav = self.estimator.state
+        if new.requires_position and not nav.health.horiz_pos_ok:
+            self._text(Severity.WARNING, f"Mode change failed: {new.name} requires position")
+            return CommandResult.DENIED
+        if (
+            not nav.health.attitude_ok
+            and self._time_us is not None
+            and number is not CopterMode.STABILIZE
+        ):
+            self._text(Severity.WARNING, f"Mode change failed: {new.name} needs attitude")
+            return CommandResult.DENIED
+        self.ctx.landed = self.land_detector.landed
+        if not new.init():
+            self._text(Severity.WARNING, f"Mode change failed: {new.name} init failed")
+            return CommandResult.DENIED
+        self._mode.exit()
+        self._mode = new
+        if not announce:
+            self._text(Severity.CRITICAL, f"Failsafe: mode {new.name}")
+        return CommandResult.ACCEPTED
+
+    def takeoff(self, alt_m: float) -> CommandResult:
+        """GUIDED takeoff to `alt_m` above home (armed and landed)."""
+        if (
+            isinstance(alt_m, bool)
+            or not isinstance(alt_m, int | float)
+            or not math.isfinite(alt_m)
+        ):
+            return CommandResult.DENIED
+        if not 0.0 < alt_m <= 1000.0:
+            return CommandResult.DENIED
+        if not isinstance(self._mode, GuidedMode):
+            self._text(Severity.WARNING, "Takeoff: mode must be GUIDED")
+            return CommandResult.DENIED
+        if not self.armed:
+            self._text(Severity.WARNING, "Takeoff: not armed")
+            return CommandResult.DENIED
+        if not self.land_detector.landed:
+            return CommandResult.TEMPORARILY_REJECTED
+        return (
+            CommandResult.ACCEPTED
+            if self._mode.start_takeoff(float(alt_m))
+            else CommandResult.FAILED
+        )
+
+    def land(self) -> CommandResult:
+        """Switch to LAND."""
+        return self._switch_mode(CopterMode.LAND)
+
+    def return_to_launch(self) -> CommandResult:
+        """Switch to RTL (needs home and a position estimate)."""
+        if self._home is None or self._home.pos_ned_m is None:
+            self._text(Severity.WARNING, "Mode change failed: RTL needs home")
+            return CommandResult.DENIED
+        return self._switch_mode(CopterMode.RTL)
+
+    def set_home(self, lat_deg: float, lon_deg: float, alt_amsl_m: float) -> CommandResult:
+        """Set home to a WGS-84 position (MAV_CMD_DO_SET_HOME)."""
+        vals = (lat_deg, lon_deg, alt_amsl_m)
+        if any(isinstance(v, bool) or not isinstance(v, int | float) for v in vals):
+            return CommandResult.DENIED
+        if not all(math.isfinite(v) for v in vals):
+            return CommandResult.DENIED
+        if not (
+            -90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0 and -1000 < alt_amsl_m < 20000
+        ):
+            return CommandResult.DENIED
+        self._home = self._make_home(float(lat_deg), float(lon_deg), float(alt_amsl_m))
+        self.ctx.home_ned_m = self._home.pos_ned_m
+        return CommandResult.ACCEPTED
+
+    def _make_home(self, lat: float, lon: float, alt: float) -> HomePosition:
+        origin = self.estimator.origin
+        ned = None
+        if origin is not None:
+            n, e = lla_to_ne_m(lat, lon, origin[0], origin[1])
+            ned = (n, e, origin[2] - alt)
+        return HomePosition(lat, lon, alt, ned)
+
+    def set_pilot_input(self, pilot: PilotInput) -> None:
+        """Latest sticks (RC override / MANUAL_CONTROL); bad values are sanitised."""
+        if isinstance(pilot, PilotInput):
+            self._pilot = pilot.sanitised()
+
+    def note_gcs_heartbeat(self, sysid: int, time_us: int) -> None:
+        """A HEARTBEAT from a GCS arrived at sim time `time_us` (only SYSID_MYGCS counts)."""
+        if not isinstance(sysid, int) or not isinstance(time_us, int):
+            return
+        if sysid == self.cfg.sysid_mygcs and self.gcs_failsafe.heartbeat(time_us):
+            self._text(Severity.CRITICAL, "GCS Failsafe Cleared")
+
+    # --- guided targets (offboard API) -----------------------------------------------------------
+    def _guided(self) -> GuidedMode | None:
+        return self._mode if isinstance(self._mode, GuidedMode) else None
+
+    def set_guided_position(self, pos_ned_m: Vec3, yaw_rad: float | None = None) -> CommandResult:
+        """GUIDED: fly to a NED position (m from the EKF origin)."""
+        g = self._guided()
+        if g is None:
+            return CommandResult.DENIED
+        try:
+            ok = g.set_position_target(tuple(float(v) for v in pos_ned_m), yaw_rad)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            return CommandResult.DENIED
+        return CommandResult.ACCEPTED if ok else CommandResult.FAILED
+
+    def set_guided_velocity(self, vel_ned_m_s: Vec3, yaw_rate_rad_s: float = 0.0) -> CommandResult:
+        """GUIDED: fly a NED velocity (times out after GUID_TIMEOUT)."""
+        g = self._guided()
+        if g is None:
+            return CommandResult.DENIED
+        try:
+            ok = g.set_velocity_target(tuple(float(v) for v in vel_ned_m_s), float(yaw_rate_rad_s))  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            return CommandResult.DENIED
+        return CommandResult.ACCEPTED if ok else CommandResult.FAILED
+
+    def set_guided_attitude(
+        self, q_wxyz: Quat, thrust: float, yaw_rate_rad_s: float = 0.0
+    ) -> CommandResult:
+        """GUIDED: hold an attitude with collective `thrust` 0..1 (times out)."""
+        g = self._guided()
+        if g is None:
+            return CommandResult.DENIED
+        try:
+            ok = g.set_attitude_target(
+                tuple(float(v) for v in q_wxyz), float(thrust), float(yaw_rate_rad_s)
+            )  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            return CommandResult.DENIED
+        return CommandResult.ACCEPTED if ok else CommandResult.FAILED
+
+    # --- reporting -------------------------------------------------------------------------------
+    @property
+    def mode(self) -> FlightMode:
+        """The active flight mode object."""
+        return self._mode
+
+    @property
+    def status(self) -> VehicleStatus:
+        """Snapshot of the vehicle for telemetry."""
+        nav = self.estimator.state
+        if self._time_us is None:
+            sys_status = MavState.BOOT
+        elif self.armed:
+            sys_status = (
+                MavState.CRITICAL
+                if (self.battery.level or self.gcs_failsafe.active)
+                else MavState.ACTIVE
+            )
+        else:
+            sys_status = MavState.STANDBY
+        landed = self.land_detector.landed
+        mode = self._mode
+        if not self.armed or landed:
+            landed_state = LandedState.ON_GROUND
+            if (
+                self.armed
+                and isinstance(mode, GuidedMode)
+                and mode.submode is GuidedSubmode.TAKEOFF
+            ):
+                landed_state = LandedState.TAKEOFF
+        elif isinstance(mode, GuidedMode) and mode.submode is GuidedSubmode.TAKEOFF:
+            landed_state = LandedState.TAKEOFF
+        elif mode.number is CopterMode.LAND or (
+            isinstance(mode, RtlMode) and mode.phase is RtlPhase.LAND
+        ):
+            landed_state = LandedState.LANDING
+        else:
+            landed_state = LandedState.IN_AIR
+        b = self.battery
+        return VehicleStatus(
+            time_us=self._time_us or 0,
+            armed=self.armed,
+            mode=int(mode.number),
+            mode_name=mode.name,
+            system_status=sys_status,
+            landed_state=landed_state,
+            nav=nav,
+            home=self._home,
+            battery=BatteryState(
+                b.voltage_v, b.current_a, b.remaining_pct, b.consumed_mah, b.level
+            ),
+            gps=GpsState(self.estimator.gps_fix_type, self.estimator.gps_satellites),
+            health=nav.health,
+            prearm_failures=tuple(self.prearm_failures()) if not self.armed else (),
+            setpoints=self._sp,
+            throttle=self._sp.throttle if self.armed else 0.0,
+            throttle_hover=self.alt_ctl.throttle_hover,
+            failsafe_gcs=self.gcs_failsafe.active,
+        )
+
+    def drain_statustext(self) -> list[tuple[int, str]]:
+        """Pop every queued (MAV_SEVERITY, text) message."""
+        out = list(self._statustext)
+        self._statustext.clear()
+        return out
+
+    def internals(self) -> dict[str, object]:
+        """Controller setpoints and terms, mixer outputs, estimator state — for the logs."""
+        mix = self.mixer.last
+        est = self.estimator
+        return {
+            "time_us": self._time_us,
+            "mode": self._mode.name,
+            "armed": self.armed,
+            "landed": self.land_detector.landed,
+            "setpoints": self._sp,
+            "q_sp": self._q_sp,
+            "rate_sp_frd_rad_s": self._rate_sp,
+            "rate": self.rate_ctl.status(),
+            "attitude": self.att_ctl.status(),
+            "altitude": self.alt_ctl.status(),
+            "position": self.pos_ctl.status(),
+            "mixer": {
+                "thrust_norm": mix.thrust_norm,
+                "limit_roll_pitch": mix.limit_roll_pitch,
+                "limit_yaw": mix.limit_yaw,
+                "limit_throttle_lower": mix.limit_throttle_lower,
+                "limit_throttle_upper": mix.limit_throttle_upper,
+            },
+            "motor_cmd_norm": self._outputs.motor_cmd_norm,
+            "spool_state": self.motors.spool_state.name,
+            "throttle_hover": self.alt_ctl.throttle_hover,
+            "nav": est.state,
+            "gyro_bias_frd_rad_s": est.attitude.gyro_bias_frd_rad_s,
+            "accel_bias_ned_m_s2": tuple(ax.b for ax in est.position.axes),
+            "ekf_origin": est.origin,
+        }

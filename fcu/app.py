@@ -1,0 +1,207 @@
+"""Assemble one fcu: parameter store, control core, HIL link, GCS links, protocols, recorder.
+
+`build_fcu(config)` returns a ready `FcuRuntime`; `fcu.cli` parses the command line into an
+`FcuConfig` and runs it. Everything the process does per packet is wired here once, so the
+packet path itself has no lookups by name.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fcu.core.autopilot import Autopilot
+from fcu.core.estimator.geodesy import lla_to_ne_m
+from fcu.core.params import ParameterStore
+from fcu.core.sensors import SensorFrame
+from fcu.link.commands import CommandProtocol
+from fcu.link.gcs import GcsEndpoint
+from fcu.link.heartbeat import HeartbeatProtocol
+from fcu.link.streams import StreamsProtocol
+from fcu.link.telemetry import TelemetrySource
+from fcu.link.transports import Link, TcpClientLink, TcpServerLink, UdpOutLink
+from fcu.link.vehicle_commands import VehicleCommands
+from fcu.runtime import FcuRuntime
+
+INTERNALS_PERIOD_US = 20_000  # controller internals to the log at 50 Hz of sim time
+
+
+@dataclass
+class FcuConfig:
+    sim: tuple[str, int] = ("127.0.0.1", 4560)
+    outs: list[tuple[str, int]] = field(
+        default_factory=lambda: [("127.0.0.1", 14550), ("127.0.0.1", 14540)]
+    )
+    tcp_port: int | None = 5760
+    bind_host: str = "127.0.0.1"
+    sysid: int = 1
+    frame: str = "X"
+    params_path: Path | None = None
+    preset: str | None = None
+    record_path: Path | None = None
+    flights_dir: Path | None = None  # record into a file named by start time in this folder
+
+
+class RecordingTap:
+    """Feeds the flight recorder from the links and the control loop (sim time stamps)."""
+
+    def __init__(self, recorder, runtime_time) -> None:
+        self.recorder = recorder
+        self._now_us = runtime_time
+        self._next_internals_us = 0
+        self._truth_origin: tuple[float, float, float] | None = None
+        self.errors = 0
+
+    def frame(self, link: str, direction: str, peer: str, raw: bytes) -> None:
+        try:
+            self.recorder.mavlink(self._now_us(), link, direction, peer, raw)
+        except Exception:  # the recorder must never take the autopilot down
+            self.errors += 1
+
+    def cycle(self, frame: SensorFrame, autopilot, esc_rpm) -> None:
+        t = frame.time_us
+        truth = frame.truth
+        try:
+            if truth is not None:
+                if self._truth_origin is None:
+                    self._truth_origin = (truth.lat_deg, truth.lon_deg, truth.alt_amsl_m)
+                    self.recorder.set_home(*self._truth_origin)
+                lat0, lon0, alt0 = self._truth_origin
+                n, e = lla_to_ne_m(truth.lat_deg, truth.lon_deg, lat0, lon0)
+                values = {
+                    "pos_ned_m": (n, e, alt0 - truth.alt_amsl_m),
+                    "vel_ned_m_s": truth.vel_ned_m_s,
+                    "q_wxyz": truth.q_wxyz,
+                    "omega_frd_rad_s": truth.omega_frd_rad_s,
+                    "accel_frd_m_s2": truth.accel_frd_m_s2,
+                    "lat_deg": truth.lat_deg,
+                    "lon_deg": truth.lon_deg,
+                    "alt_amsl_m": truth.alt_amsl_m,
+                }
+                if esc_rpm is not None:
+                    values["motor_omega_rad_s"] = tuple(r * math.pi / 30.0 for r in esc_rpm)
+                self.recorder.truth(t, values)
+            if t >= self._next_internals_us:
+                self._next_internals_us = t + INTERNALS_PERIOD_US
+                for name, values in _internals_topics(autopilot.internals()).items():
+                    self.recorder.controller(t, name, values)
+        except Exception:
+            self.errors += 1
+
+
+def _plain(value):
+    """Dataclasses/tuples/enums -> JSON-friendly values (for the recorder)."""
+    if hasattr(value, "__dataclass_fields__"):
+        return {k: _plain(getattr(value, k)) for k in value.__dataclass_fields__}
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if hasattr(value, "name") and hasattr(value, "value"):  # enums
+        return value.name
+    return value
+
+
+def _internals_topics(internals: dict) -> dict[str, dict]:
+    """Split Autopilot.internals() into /fcu/<controller> topics."""
+    out: dict[str, dict] = {}
+    scalars: dict[str, object] = {}
+    for key, value in internals.items():
+        plain = _plain(value)
+        if isinstance(plain, dict):
+            out[key] = plain
+        else:
+            scalars[key] = plain
+    out["state"] = scalars
+    return out
+
+
+def _make_recorder(cfg: FcuConfig):
+    if cfg.record_path is None and cfg.flights_dir is None:
+        return None
+    from logs.recorder import FlightRecorder  # imported only when recording
+
+    meta = {"vehicle": "quadsitl", "sysid": str(cfg.sysid), "frame": cfg.frame}
+    start_epoch_us = time.time_ns() // 1000
+    if cfg.record_path is not None:
+        return FlightRecorder(cfg.record_path, start_epoch_us=start_epoch_us, metadata=meta)
+    return FlightRecorder.in_folder(
+        str(cfg.flights_dir), start_epoch_us=start_epoch_us, metadata=meta
+    )
+
+
+def build_fcu(cfg: FcuConfig, *, on_ready=None) -> tuple[FcuRuntime, object]:
+    """Build the runtime (and the recorder, or None) for `cfg`."""
+    params = ParameterStore(cfg.params_path)
+    for err in params.load_errors:
+        print(f"fcu: {err}", file=sys.stderr, flush=True)
+    if cfg.preset:
+        from fcu.core.presets import apply_preset
+
+        apply_preset(params, cfg.preset)
+    if params.get("SYSID_THISMAV") != cfg.sysid:
+        params.set("SYSID_THISMAV", cfg.sysid, save=False)
+    autopilot = Autopilot(params, frame=cfg.frame)
+
+    recorder = _make_recorder(cfg)
+    runtime_ref: list[FcuRuntime] = []
+
+    def now_us() -> int:
+        return runtime_ref[0].sim_time_us if runtime_ref else 0
+
+    tap = RecordingTap(recorder, now_us) if recorder is not None else None
+    frame_tap = tap.frame if tap is not None else None
+
+    hil = TcpClientLink("hil", cfg.sim, cfg.sysid, 1, tap=frame_tap)
+    links: list[Link] = []
+    for i, out in enumerate(cfg.outs):
+        links.append(
+            UdpOutLink(f"udp{i}", out, cfg.sysid, 1, bind=(cfg.bind_host, 0), tap=frame_tap)
+        )
+    if cfg.tcp_port is not None:
+        links.append(
+            TcpServerLink("tcp", (cfg.bind_host, cfg.tcp_port), cfg.sysid, 1, tap=frame_tap)
+        )
+
+    gcs = GcsEndpoint(links, cfg.sysid)
+    telemetry = TelemetrySource(autopilot, sysid=cfg.sysid)
+    runtime = FcuRuntime(autopilot, hil, gcs, on_ready=on_ready)
+    runtime_ref.append(runtime)
+    last_state = {"armed": False, "mode": -1}
+
+    def refresh(frame: SensorFrame) -> None:
+        # Registered before the protocols, so they all see this cycle's data.
+        telemetry.on_frame(frame, runtime.last_outputs)
+        telemetry.esc_rpm = runtime.decoder.esc_rpm
+        if tap is None:
+            return
+        tap.cycle(frame, autopilot, runtime.decoder.esc_rpm)
+        armed, mode = autopilot.armed, int(autopilot.mode.number)
+        if armed != last_state["armed"]:
+            recorder.event(frame.time_us, "arm" if armed else "disarm", {"mode": mode})
+        if mode != last_state["mode"]:
+            recorder.event(frame.time_us, "mode", {"mode": mode, "name": autopilot.mode.name})
+        last_state.update(armed=armed, mode=mode)
+
+    gcs.on_each_cycle(refresh)
+    on_text = None
+    if recorder is not None:
+
+        def on_text(severity: int, text: str) -> None:
+            recorder.statustext(runtime.sim_time_us, severity, text)
+
+    heartbeat = HeartbeatProtocol(gcs, autopilot, frame_name=f"QUAD/{cfg.frame}", on_text=on_text)
+    streams = StreamsProtocol(gcs, telemetry.builders())
+    commands = CommandProtocol(gcs)
+    VehicleCommands(gcs, commands, autopilot, telemetry, streams)
+    runtime.protocols = {  # kept for tests and counters
+        "heartbeat": heartbeat,
+        "streams": streams,
+        "commands": commands,
+        "telemetry": telemetry,
+        "recording": tap,
+    }
+    return runtime, recorder

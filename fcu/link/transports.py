@@ -1,0 +1,339 @@
+"""MAVLink transports of the fcu: UDP out, TCP server, TCP client — one interface for all.
+
+Every transport is non-blocking and polled by the fcu's loop: `poll()` returns the frames that
+arrived since the last call, parsed by pymavlink, each with the raw bytes exactly as received and
+the peer it came from; `send(msg)` packs one message and sends it to every peer of the link.
+A link keeps one pymavlink parser per peer (byte streams never mix) and one encoder (so the
+sequence number counts per link, as ArduPilot's channels do). Malformed input is counted, never
+raised. Nothing here knows what the messages mean.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import socket
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+Peer = tuple[str, int]
+#: Called for every frame on the wire: (link name, "rx"|"tx", peer "host:port", raw bytes).
+FrameTap = Callable[[str, str, str, bytes], None]
+
+_RECV_BYTES = 65536
+
+
+@dataclass(slots=True)
+class LinkCounters:
+    """What a link has seen; exposed for tests, logs and the fuzzing report."""
+
+    rx_frames: int = 0
+    tx_frames: int = 0
+    rx_bad: int = 0  # bytes/frames the parser rejected (bad CRC, garbage, truncated)
+    rx_bytes: int = 0
+    tx_errors: int = 0
+    peers_seen: set[str] = field(default_factory=set)
+
+
+@dataclass(frozen=True, slots=True)
+class Received:
+    """One parsed frame: the decoded message, its exact bytes and who sent it."""
+
+    msg: mavlink2.MAVLink_message
+    raw: bytes
+    peer: Peer
+
+
+def _peer_str(peer: Peer) -> str:
+    return f"{peer[0]}:{peer[1]}"
+
+
+def new_codec(sysid: int, compid: int) -> mavlink2.MAVLink:
+    """A pymavlink codec with no file attached (used for both parsing and packing)."""
+    mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+    mav.robust_parsing = True
+    return mav
+
+
+class Link:
+    """Base of all transports: per-peer parsers, one encoder, counters, an optional tap."""
+
+    def __init__(self, name: str, sysid: int, compid: int, tap: FrameTap | None = None) -> None:
+        self.name = name
+        self.counters = LinkCounters()
+        self._encoder = new_codec(sysid, compid)
+        self._parsers: dict[Peer, mavlink2.MAVLink] = {}
+        self._sysid = sysid
+        self._compid = compid
+        self.tap = tap
+
+    # -- parsing ---------------------------------------------------------------------------
+    def _parse(self, peer: Peer, data: bytes, out: list[Received]) -> None:
+        parser = self._parsers.get(peer)
+        if parser is None:
+            parser = self._parsers[peer] = new_codec(self._sysid, self._compid)
+            self.counters.peers_seen.add(_peer_str(peer))
+        self.counters.rx_bytes += len(data)
+        try:
+            msgs = parser.parse_buffer(data) or []
+        except Exception:  # pymavlink raises on some malformed input even when robust
+            self.counters.rx_bad += 1
+            return
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
+                self.counters.rx_bad += 1
+                continue
+            raw = bytes(msg.get_msgbuf())
+            self.counters.rx_frames += 1
+            if self.tap is not None:
+                self.tap(self.name, "rx", _peer_str(peer), raw)
+            out.append(Received(msg, raw, peer))
+
+    def _pack(self, msg: mavlink2.MAVLink_message) -> bytes:
+        return msg.pack(self._encoder)
+
+    def _sent(self, peer: Peer, raw: bytes) -> None:
+        self.counters.tx_frames += 1
+        if self.tap is not None:
+            self.tap(self.name, "tx", _peer_str(peer), raw)
+
+    # -- interface -------------------------------------------------------------------------
+    def poll(self) -> list[Received]:
+        raise NotImplementedError
+
+    def send(self, msg: mavlink2.MAVLink_message, peer: Peer | None = None) -> None:
+        """Send to one peer, or to every peer of the link when `peer` is None."""
+        raise NotImplementedError
+
+    def fileno_list(self) -> list[socket.socket]:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+
+class UdpOutLink(Link):
+    """UDP to a fixed target (QGC on 14550), replying also to any peer that talks to us.
+
+    This is ArduPilot SITL's `--out udp:HOST:PORT` and PX4's "remote port": we bind an ephemeral
+    (or given) local port, stream to the target, and whoever sends to our port is added as a peer
+    so MAVProxy/QGC/MAVSDK talking from elsewhere get the replies too.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        target: Peer,
+        sysid: int,
+        compid: int,
+        *,
+        bind: Peer = ("127.0.0.1", 0),
+        tap: FrameTap | None = None,
+    ) -> None:
+        super().__init__(name, sysid, compid, tap)
+        self.target = target
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.setblocking(False)
+        self._sock.bind(bind)
+        self._peers: list[Peer] = [target]
+
+    @property
+    def local_address(self) -> Peer:
+        return self._sock.getsockname()
+
+    def poll(self) -> list[Received]:
+        out: list[Received] = []
+        while True:
+            try:
+                data, peer = self._sock.recvfrom(_RECV_BYTES)
+            except (BlockingIOError, InterruptedError):
+                return out
+            except ConnectionRefusedError:  # ICMP port unreachable from an earlier send
+                continue
+            except OSError:
+                return out
+            if peer not in self._peers:
+                self._peers.append(peer)
+            self._parse(peer, data, out)
+
+    def send(self, msg: mavlink2.MAVLink_message, peer: Peer | None = None) -> None:
+        raw = self._pack(msg)
+        for p in self._peers if peer is None else (peer,):
+            try:
+                self._sock.sendto(raw, p)
+            except OSError:  # nobody listening yet (ECONNREFUSED) or buffer full: UDP drops
+                self.counters.tx_errors += 1
+                continue
+            self._sent(p, raw)
+
+    def fileno_list(self) -> list[socket.socket]:
+        return [self._sock]
+
+    def close(self) -> None:
+        self._sock.close()
+
+
+class TcpServerLink(Link):
+    """TCP server (5760, Mission Planner style) with any number of clients."""
+
+    def __init__(
+        self,
+        name: str,
+        bind: Peer,
+        sysid: int,
+        compid: int,
+        *,
+        tap: FrameTap | None = None,
+    ) -> None:
+        super().__init__(name, sysid, compid, tap)
+        self._server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self._server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self._server.bind(bind)
+        self._server.listen(8)
+        self._server.setblocking(False)
+        self._clients: dict[Peer, socket.socket] = {}
+
+    @property
+    def local_address(self) -> Peer:
+        return self._server.getsockname()
+
+    def _accept(self) -> None:
+        while True:
+            try:
+                sock, peer = self._server.accept()
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return
+            sock.setblocking(False)
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            self._clients[peer] = sock
+
+    def _drop(self, peer: Peer) -> None:
+        sock = self._clients.pop(peer, None)
+        if sock is not None:
+            with contextlib.suppress(OSError):
+                sock.close()
+        self._parsers.pop(peer, None)
+
+    def poll(self) -> list[Received]:
+        self._accept()
+        out: list[Received] = []
+        for peer, sock in list(self._clients.items()):
+            while True:
+                try:
+                    data = sock.recv(_RECV_BYTES)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError:
+                    self._drop(peer)
+                    break
+                if not data:
+                    self._drop(peer)
+                    break
+                self._parse(peer, data, out)
+        return out
+
+    def send(self, msg: mavlink2.MAVLink_message, peer: Peer | None = None) -> None:
+        if not self._clients:
+            return
+        raw = self._pack(msg)
+        targets = list(self._clients.items()) if peer is None else [(peer, self._clients.get(peer))]
+        for p, sock in targets:
+            if sock is None:
+                continue
+            try:
+                sock.sendall(raw)
+            except BlockingIOError:
+                # A client that cannot keep up loses frames, like a saturated radio.
+                self.counters.tx_errors += 1
+                continue
+            except OSError:
+                self._drop(p)
+                continue
+            self._sent(p, raw)
+
+    def fileno_list(self) -> list[socket.socket]:
+        return [self._server, *self._clients.values()]
+
+    def close(self) -> None:
+        for peer in list(self._clients):
+            self._drop(peer)
+        self._server.close()
+
+
+class TcpClientLink(Link):
+    """TCP client (the HIL link to the sim on 4560). Blocking sends; non-blocking receives."""
+
+    def __init__(
+        self, name: str, remote: Peer, sysid: int, compid: int, *, tap: FrameTap | None = None
+    ) -> None:
+        super().__init__(name, sysid, compid, tap)
+        self.remote = remote
+        self._sock: socket.socket | None = None
+
+    @property
+    def connected(self) -> bool:
+        return self._sock is not None
+
+    def connect(self, timeout_s: float = 1.0) -> bool:
+        """Try once to connect; True on success. The caller retries (wall-clock pacing)."""
+        sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        sock.settimeout(timeout_s)
+        try:
+            sock.connect(self.remote)
+        except OSError:
+            sock.close()
+            return False
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        sock.settimeout(None)  # blocking sends; receives use MSG_DONTWAIT
+        self._sock = sock
+        self._parsers.clear()
+        return True
+
+    def disconnect(self) -> None:
+        if self._sock is not None:
+            with contextlib.suppress(OSError):
+                self._sock.close()
+        self._sock = None
+        self._parsers.clear()
+
+    def poll(self) -> list[Received]:
+        out: list[Received] = []
+        sock = self._sock
+        if sock is None:
+            return out
+        while True:
+            try:
+                data = sock.recv(_RECV_BYTES, socket.MSG_DONTWAIT)
+            except (BlockingIOError, InterruptedError):
+                return out
+            except OSError:
+                self.disconnect()
+                return out
+            if not data:
+                self.disconnect()
+                return out
+            self._parse(self.remote, data, out)
+
+    def send(self, msg: mavlink2.MAVLink_message, peer: Peer | None = None) -> None:
+        sock = self._sock
+        if sock is None:
+            return
+        raw = self._pack(msg)
+        try:
+            sock.sendall(raw)
+        except OSError as exc:
+            if exc.errno not in (errno.EPIPE, errno.ECONNRESET):
+                self.counters.tx_errors += 1
+            self.disconnect()
+            return
+        self._sent(self.remote, raw)
+
+    def fileno_list(self) -> list[socket.socket]:
+        return [] if self._sock is None else [self._sock]
+
+    def close(self) -> None:
+        self.disconnect()

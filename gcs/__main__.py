@@ -1,0 +1,7 @@
+"""`python -m gcs` runs the ground tooling CLI."""
+
+import sys
+
+from gcs.cli import main
+
+sys.exit(main())

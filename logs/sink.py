@@ -276,7 +276,7 @@ class RecordingSink:
         )
         if "lat_deg" in values and "lon_deg" in values:
             lat, lon = float(values["lat_deg"]), float(values["lon_deg"])
-            alt = float(values.get("alt_m", math.nan))
+            alt = float(values.get("alt_amsl_m", values.get("alt_m", math.nan)))
         elif self._home is not None:
             lat, lon, alt = frames.ned_to_geodetic(pos, *self._home)
         else:

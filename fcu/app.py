@@ -18,8 +18,10 @@ from fcu.core.estimator.geodesy import lla_to_ne_m
 from fcu.core.params import ParameterStore
 from fcu.core.sensors import SensorFrame
 from fcu.link.commands import CommandProtocol
+from fcu.link.ftp import FtpServer
 from fcu.link.gcs import GcsEndpoint
 from fcu.link.heartbeat import HeartbeatProtocol
+from fcu.link.params import ParamProtocol
 from fcu.link.streams import StreamsProtocol
 from fcu.link.telemetry import TelemetrySource
 from fcu.link.transports import Link, TcpClientLink, TcpServerLink, UdpOutLink
@@ -197,10 +199,13 @@ def build_fcu(cfg: FcuConfig, *, on_ready=None) -> tuple[FcuRuntime, object]:
     streams = StreamsProtocol(gcs, telemetry.builders())
     commands = CommandProtocol(gcs)
     VehicleCommands(gcs, commands, autopilot, telemetry, streams)
+    params_protocol = ParamProtocol(gcs, params, sim_forward=hil.send)
+    FtpServer(gcs)
     runtime.protocols = {  # kept for tests and counters
         "heartbeat": heartbeat,
         "streams": streams,
         "commands": commands,
+        "params": params_protocol,
         "telemetry": telemetry,
         "recording": tap,
     }

@@ -1,0 +1,5 @@
+"""`python -m sim` = the `sim` console script."""
+
+from sim.cli import main
+
+raise SystemExit(main())

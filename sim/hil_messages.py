@@ -1,0 +1,360 @@
+"""The HIL wire format (PX4 `simulator_mavlink`): sim readings -> MAVLink bytes, bytes -> events.
+
+Sans-I/O: `HilEncoder` builds frames with pymavlink, `HilDecoder` parses a byte stream with
+pymavlink (robust parsing: garbage and bad CRC come back as BAD_DATA instead of raising) into
+typed events, and counts everything it drops. Dialect: ardupilotmega (a superset of common), so
+whatever an ArduPilot- or PX4-flavoured autopilot sends parses.
+
+Wire units (MAVLink): HIL_SENSOR pressure hPa, mag gauss, SI otherwise; HIL_GPS degE7, mm, cm,
+cm/s, cdeg; HIL_STATE_QUATERNION degE7, mm, cm/s, milli-g; BATTERY_STATUS mV, cA, mAh, %.
+ESC telemetry goes out as ArduPilot's ESC_TELEMETRY_1_TO_4 (rpm, V, A): pymavlink 2.4.50 ships no
+ESC_STATUS (291) in any dialect, and ArduPilot GCSs (MAVProxy, Mission Planner) display this one.
+
+Identity: the sim sends as sysid 1, compid 51 (MAV_COMP_ID_USER27) by default. PX4's side of the
+protocol ignores the ids; a distinct component id keeps sim traffic recognisable in merged logs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from sim.geo import LocalTangentFrame
+from sim.physics.state import VehicleState
+from sim.sensors import G0_M_S2, GpsReading, SensorReadings
+
+DEFAULT_SYSID = 1
+DEFAULT_COMPID = 51  # MAV_COMP_ID_USER27
+
+# HIL_SENSOR.fields_updated (MAVLink HIL_SENSOR_UPDATED_FLAGS)
+FIELDS_ACCEL = 0b111
+FIELDS_GYRO = 0b111 << 3
+FIELDS_MAG = 0b111 << 6
+FIELD_ABS_PRESSURE = 1 << 9
+FIELD_PRESSURE_ALT = 1 << 11
+FIELD_TEMPERATURE = 1 << 12
+FIELDS_BARO = FIELD_ABS_PRESSURE | FIELD_PRESSURE_ALT | FIELD_TEMPERATURE
+
+LOCKSTEP_FLAG = 1  # HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
+UINT16_UNKNOWN = 65535
+MOTOR_COUNT = 4
+
+
+def fields_updated(readings: SensorReadings) -> int:
+    """HIL_SENSOR `fields_updated` bitmask for the sensors that updated on this step."""
+    bits = 0
+    if readings.imu_updated:
+        bits |= FIELDS_ACCEL | FIELDS_GYRO
+    if readings.mag_updated:
+        bits |= FIELDS_MAG
+    if readings.baro_updated:
+        bits |= FIELDS_BARO
+    return bits
+
+
+def _clip_int(value: float, lo: int, hi: int) -> int:
+    if value != value or value in (math.inf, -math.inf):
+        return 0
+    v = round(value)
+    return lo if v < lo else hi if v > hi else v
+
+
+def _u16_cm(value_m: float) -> int:
+    if not math.isfinite(value_m):
+        return UINT16_UNKNOWN
+    return _clip_int(value_m * 100.0, 0, UINT16_UNKNOWN - 1)
+
+
+class HilEncoder:
+    """Packs the sim's outgoing HIL messages. Holds one pymavlink encoder (sequence numbers)."""
+
+    def __init__(self, sysid: int = DEFAULT_SYSID, compid: int = DEFAULT_COMPID) -> None:
+        if not (1 <= sysid <= 255 and 0 <= compid <= 255):
+            raise ValueError(f"sysid must be 1..255 and compid 0..255, got {sysid}, {compid}")
+        self._mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+
+    def pack(self, msg: mavlink2.MAVLink_message) -> bytes:
+        """Serialise any message with this link's ids and sequence."""
+        return msg.pack(self._mav)
+
+    def hil_sensor(self, r: SensorReadings, sensor_id: int = 0) -> bytes:
+        """HIL_SENSOR with every field's latest value and the updated bits of this step."""
+        ax, ay, az = r.imu.accel_frd_m_s2
+        gx, gy, gz = r.imu.gyro_frd_rad_s
+        mx, my, mz = r.mag.field_frd_gauss
+        baro = r.baro
+        msg = mavlink2.MAVLink_hil_sensor_message(
+            r.time_us,
+            ax,
+            ay,
+            az,
+            gx,
+            gy,
+            gz,
+            mx,
+            my,
+            mz,
+            baro.pressure_pa * 0.01,  # hPa
+            0.0,  # no airspeed sensor
+            baro.pressure_alt_m,
+            baro.temperature_c,
+            fields_updated(r),
+            sensor_id,
+        )
+        return msg.pack(self._mav)
+
+    def hil_gps(self, gps: GpsReading, time_us: int) -> bytes:
+        """HIL_GPS for one receiver solution (stamped with the time it is delivered)."""
+        vn, ve, vd = gps.vel_ned_m_s
+        ground_m_s = math.hypot(vn, ve)
+        if gps.fix_type >= 2 and ground_m_s > 0.2:
+            cog_cdeg = _clip_int(math.degrees(math.atan2(ve, vn)) % 360.0 * 100.0, 0, 35999)
+        else:
+            cog_cdeg = UINT16_UNKNOWN
+        msg = mavlink2.MAVLink_hil_gps_message(
+            time_us,
+            gps.fix_type,
+            _clip_int(gps.lat_deg * 1e7, -900_000_000, 900_000_000),
+            _clip_int(gps.lon_deg * 1e7, -1_800_000_000, 1_800_000_000),
+            _clip_int(gps.alt_amsl_m * 1000.0, -(2**31), 2**31 - 1),
+            _u16_cm(gps.eph_m),
+            _u16_cm(gps.epv_m),
+            _u16_cm(ground_m_s) if gps.fix_type >= 2 else UINT16_UNKNOWN,
+            _clip_int(vn * 100.0, -32767, 32767),
+            _clip_int(ve * 100.0, -32767, 32767),
+            _clip_int(vd * 100.0, -32767, 32767),
+            cog_cdeg,
+            _clip_int(gps.satellites, 0, 254),
+            0,
+            0,  # yaw: not available
+        )
+        return msg.pack(self._mav)
+
+    def hil_state_quaternion(
+        self, state: VehicleState, time_us: int, frame: LocalTangentFrame
+    ) -> bytes:
+        """HIL_STATE_QUATERNION: ground truth attitude, rates, position, velocity, accel."""
+        geo = frame.ned_to_geodetic(state.pos_ned_m)
+        vn, ve, vd = state.vel_ned_m_s.tolist()
+        wn, we, wd = state.wind_ned_m_s.tolist()
+        airspeed_m_s = math.sqrt((vn - wn) ** 2 + (ve - we) ** 2 + (vd - wd) ** 2)
+        p, q, r = state.omega_frd_rad_s.tolist()
+        k = 1000.0 / G0_M_S2  # m/s^2 -> milli-g
+        sx, sy, sz = state.specific_force_frd_m_s2.tolist()
+        msg = mavlink2.MAVLink_hil_state_quaternion_message(
+            time_us,
+            state.q_wxyz.tolist(),
+            p,
+            q,
+            r,
+            _clip_int(geo.lat_deg * 1e7, -900_000_000, 900_000_000),
+            _clip_int(geo.lon_deg * 1e7, -1_800_000_000, 1_800_000_000),
+            _clip_int(geo.alt_amsl_m * 1000.0, -(2**31), 2**31 - 1),
+            _clip_int(vn * 100.0, -32767, 32767),
+            _clip_int(ve * 100.0, -32767, 32767),
+            _clip_int(vd * 100.0, -32767, 32767),
+            _u16_cm(airspeed_m_s),
+            _u16_cm(airspeed_m_s),
+            _clip_int(sx * k, -32767, 32767),
+            _clip_int(sy * k, -32767, 32767),
+            _clip_int(sz * k, -32767, 32767),
+        )
+        return msg.pack(self._mav)
+
+    def battery_status(self, state: VehicleState, consumed_mah: float, consumed_j: float) -> bytes:
+        """BATTERY_STATUS: pack voltage (split over cell entries above 65.534 V), current, %."""
+        total_mv = max(0, round(state.battery_voltage_v * 1000.0))
+        voltages = [UINT16_UNKNOWN] * 10
+        i = 0
+        while total_mv > 0 and i < 10:
+            part = min(total_mv, UINT16_UNKNOWN - 1)
+            voltages[i] = part
+            total_mv -= part
+            i += 1
+        if i == 0:
+            voltages[0] = 0
+        msg = mavlink2.MAVLink_battery_status_message(
+            0,  # id
+            mavlink2.MAV_BATTERY_FUNCTION_ALL,
+            mavlink2.MAV_BATTERY_TYPE_LIPO,
+            32767,  # INT16_MAX: temperature unknown
+            voltages,
+            _clip_int(state.battery_current_a * 100.0, -1, 32767),
+            _clip_int(consumed_mah, -1, 2**31 - 1),
+            _clip_int(consumed_j / 100.0, -1, 2**31 - 1),  # hJ
+            _clip_int(state.battery_soc * 100.0, 0, 100),
+        )
+        return msg.pack(self._mav)
+
+    def esc_telemetry(self, state: VehicleState) -> bytes:
+        """ESC_TELEMETRY_1_TO_4: rpm, voltage (cV), current (cA) of the four motors."""
+        to_rpm = 60.0 / (2.0 * math.pi)
+        rpm = [_clip_int(w * to_rpm, 0, 65535) for w in state.motor_omega_rad_s.tolist()]
+        volts_cv = _clip_int(state.battery_voltage_v * 100.0, 0, 65535)
+        current_ca = [_clip_int(a * 100.0, 0, 65535) for a in state.motor_current_a.tolist()]
+        msg = mavlink2.MAVLink_esc_telemetry_1_to_4_message(
+            [0] * 4, [volts_cv] * 4, current_ca, [0] * 4, rpm, [0] * 4
+        )
+        return msg.pack(self._mav)
+
+    def param_value(self, name: str, value: float, count: int, index: int) -> bytes:
+        """PARAM_VALUE (REAL32) for one SIM_* parameter."""
+        msg = mavlink2.MAVLink_param_value_message(
+            name.encode("ascii"), float(value), mavlink2.MAV_PARAM_TYPE_REAL32, count, index
+        )
+        return msg.pack(self._mav)
+
+
+# --- incoming -------------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class ActuatorCommand:
+    """HIL_ACTUATOR_CONTROLS decoded: four motor commands 0..1 (ArduCopter motor order)."""
+
+    time_us: int
+    motor_cmd_norm: tuple[float, float, float, float]
+    lockstep: bool
+    armed: bool
+
+
+@dataclass(frozen=True, slots=True)
+class ParamRequestList:
+    """The autopilot asks for all SIM_* parameters."""
+
+
+@dataclass(frozen=True, slots=True)
+class ParamRequestRead:
+    """The autopilot asks for one parameter by name (index < 0) or by index."""
+
+    name: str
+    index: int
+
+
+@dataclass(frozen=True, slots=True)
+class ParamSet:
+    """The autopilot sets one parameter."""
+
+    name: str
+    value: float
+
+
+HilEvent = ActuatorCommand | ParamRequestList | ParamRequestRead | ParamSet
+
+# Drop reasons, counted and warned once each
+BAD_CRC = "bad_crc"
+GARBAGE = "garbage"
+UNKNOWN_MESSAGE = "unknown_message"
+UNEXPECTED_MESSAGE = "unexpected_message"
+NONFINITE_ACTUATOR = "nonfinite_actuator"
+OUT_OF_RANGE_ACTUATOR = "out_of_range_actuator"
+
+#: Messages an autopilot legitimately sends on the HIL link that need no answer.
+_IGNORED_TYPES = frozenset({"HEARTBEAT", "SYSTEM_TIME", "TIMESYNC", "HIL_CONTROLS"})
+
+
+@dataclass(slots=True)
+class InputCounters:
+    """What the decoder received and what it dropped (by reason)."""
+
+    frames: int = 0
+    actuator: int = 0
+    ignored: int = 0
+    dropped: dict[str, int] = field(default_factory=dict)
+
+    def drop(self, reason: str) -> bool:
+        """Count one drop; True the first time this reason is seen (warn once)."""
+        n = self.dropped.get(reason, 0)
+        self.dropped[reason] = n + 1
+        return n == 0
+
+    def total_dropped(self) -> int:
+        """Every drop of every kind."""
+        return sum(self.dropped.values())
+
+
+def _name(raw: str | bytes) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", errors="replace")
+    return raw.split("\x00", 1)[0].strip()
+
+
+class HilDecoder:
+    """Parses the autopilot's byte stream into `HilEvent`s; never raises on bad input.
+
+    `warn(reason, detail)` is called the first time each drop reason occurs.
+    """
+
+    def __init__(self, warn=None) -> None:
+        self._mav = mavlink2.MAVLink(None)
+        self._mav.robust_parsing = True
+        self.counters = InputCounters()
+        self._warn = warn
+
+    def reset_stream(self) -> None:
+        """Forget partial frames (new connection); counters persist."""
+        self._mav = mavlink2.MAVLink(None)
+        self._mav.robust_parsing = True
+
+    def _drop(self, reason: str, detail: str) -> None:
+        if self.counters.drop(reason) and self._warn is not None:
+            self._warn(reason, detail)
+
+    def feed(self, data: bytes) -> list[HilEvent]:
+        """Parse `data` (any chunking); return the events it completes."""
+        try:
+            msgs = self._mav.parse_buffer(data) or []
+        except Exception as exc:  # pymavlink raises on some malformed input even when robust
+            self._drop(GARBAGE, f"parser error {exc!r}")
+            self.reset_stream()
+            return []
+        events: list[HilEvent] = []
+        for msg in msgs:
+            event = self._decode(msg)
+            if event is not None:
+                events.append(event)
+        return events
+
+    def _decode(self, msg: mavlink2.MAVLink_message) -> HilEvent | None:
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            reason = str(getattr(msg, "reason", ""))
+            self._drop(BAD_CRC if "CRC" in reason else GARBAGE, reason)
+            return None
+        if kind.startswith("UNKNOWN_"):
+            self._drop(UNKNOWN_MESSAGE, kind)
+            return None
+        self.counters.frames += 1
+        if kind == "HIL_ACTUATOR_CONTROLS":
+            return self._actuator(msg)
+        if kind == "PARAM_REQUEST_LIST":
+            return ParamRequestList()
+        if kind == "PARAM_REQUEST_READ":
+            return ParamRequestRead(_name(msg.param_id), int(msg.param_index))
+        if kind == "PARAM_SET":
+            return ParamSet(_name(msg.param_id), float(msg.param_value))
+        if kind in _IGNORED_TYPES:
+            self.counters.ignored += 1
+            return None
+        self._drop(UNEXPECTED_MESSAGE, kind)
+        return None
+
+    def _actuator(self, msg: mavlink2.MAVLink_hil_actuator_controls_message) -> ActuatorCommand:
+        self.counters.actuator += 1
+        motors = []
+        for raw in msg.controls[:MOTOR_COUNT]:
+            value = float(raw)
+            if not math.isfinite(value):
+                self._drop(NONFINITE_ACTUATOR, f"controls value {value!r} treated as 0")
+                value = 0.0
+            elif value < 0.0 or value > 1.0:
+                self._drop(OUT_OF_RANGE_ACTUATOR, f"controls value {value!r} clamped to 0..1")
+                value = min(1.0, max(0.0, value))
+            motors.append(value)
+        flags = int(msg.flags)
+        return ActuatorCommand(
+            time_us=int(msg.time_usec),
+            motor_cmd_norm=(motors[0], motors[1], motors[2], motors[3]),
+            lockstep=bool(flags & LOCKSTEP_FLAG),
+            armed=bool(int(msg.mode) & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED),
+        )

@@ -1,0 +1,165 @@
+"""The TCP edge of the HIL server on loopback (port 0), with the stand-in model."""
+
+from __future__ import annotations
+
+import io
+import socket
+import threading
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from sim.geo import DEFAULT_HOME
+from sim.hil_server import HilServer, HilSession
+from sim.sensors import SensorConfig, SensorSuite
+from sim.world import SimWorld
+from tests.unit.sim.standin_model import StandInModel
+from tests.unit.sim.test_hil_messages import AUTOPILOT, actuator
+
+
+class Client:
+    """A minimal autopilot: a socket and a pymavlink parser."""
+
+    def __init__(self, port: int) -> None:
+        self.sock = socket.create_connection(("127.0.0.1", port), timeout=10.0)
+        self.mav = mavlink2.MAVLink(None)
+        self.pending: list = []
+
+    def next(self, kind: str):
+        while True:
+            while self.pending:
+                msg = self.pending.pop(0)
+                if msg.get_type() == kind:
+                    return msg
+            data = self.sock.recv(65536)
+            if not data:
+                raise ConnectionError("server closed the connection")
+            self.pending.extend(self.mav.parse_buffer(data) or [])
+
+    def send(self, data: bytes) -> None:
+        self.sock.sendall(data)
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+@pytest.fixture
+def served():
+    model = StandInModel(spawn_alt_m=10.0)
+    sensors = SensorSuite(SensorConfig.noiseless(), np.random.default_rng(0), DEFAULT_HOME)
+    world = SimWorld(model, sensors, step_us=2500, spawn_alt_m=10.0)
+    session = HilSession(world, warn=None)
+    out = io.StringIO()
+    servers = []
+
+    def start(**kwargs) -> HilServer:
+        server = HilServer(session, port=0, speed=None, out=out, log=io.StringIO(), **kwargs)
+        server.announce()
+        thread = threading.Thread(target=server.serve_forever, daemon=True)
+        thread.start()
+        servers.append((server, thread))
+        return server
+
+    yield start, world, model, out
+    for server, thread in servers:
+        server.stop()
+        thread.join(timeout=5.0)
+        assert not thread.is_alive()
+
+
+def test_announces_the_picked_port(served):
+    start, _, _, out = served
+    server = start()
+    _host, port = server.address
+    assert port != 0
+    assert out.getvalue() == f"sim: listening on tcp:127.0.0.1:{port}\n"
+
+
+def test_sim_does_not_step_without_the_answer(served):
+    start, world, _, _ = served
+    client = Client(start().address[1])
+    first = client.next("HIL_SENSOR")
+    client.send(actuator(first.time_usec, [0.0] * 4, flags=1))
+    second = client.next("HIL_SENSOR")
+    assert second.time_usec == first.time_usec + 2500
+    # no answer: a parameter round trip proves the server is alive and has not stepped
+    client.send(
+        mavlink2.MAVLink_param_request_read_message(1, 51, b"SIM_SPEEDUP", -1).pack(AUTOPILOT)
+    )
+    assert client.next("PARAM_VALUE").param_id == "SIM_SPEEDUP"
+    assert world.steps == 2
+    assert not [m for m in client.pending if m.get_type() == "HIL_SENSOR"]
+    client.send(actuator(second.time_usec, [0.0] * 4, flags=1))
+    assert client.next("HIL_SENSOR").time_usec == second.time_usec + 2500
+    client.close()
+
+
+def test_lockstep_runs_many_steps_and_survives_garbage(served):
+    """A bogus frame start swallows the next answer; the server re-asks after the timeout."""
+    start, _world, _, _ = served
+    server = start(lockstep_resend_s=0.05)
+    client = Client(server.address[1])
+    t = client.next("HIL_SENSOR").time_usec
+    for k in range(200):
+        if k == 50:
+            client.send(b"\xfe\x00garbage\xfd\x01\x02")
+        client.send(actuator(t, [0.1] * 4, flags=1))
+        t_next = client.next("HIL_SENSOR").time_usec
+        if t_next == t:  # the re-ask after the swallowed answer: answer it again
+            client.send(actuator(t, [0.1] * 4, flags=1))
+            t_next = client.next("HIL_SENSOR").time_usec
+        assert t_next == t + 2500
+        t = t_next
+    assert t == 2500 * 201
+    assert server.session.counters.total_dropped() >= 1
+    assert server.session.resends == 1
+    client.close()
+
+
+def test_reconnect_keeps_world_state_and_time_runs_forward(served):
+    start, _world, model, _ = served
+    server = start()
+    client = Client(server.address[1])
+    t = client.next("HIL_SENSOR").time_usec
+    for _ in range(100):  # 0.25 s of free fall
+        client.send(actuator(t, [0.0] * 4, flags=1))
+        t = client.next("HIL_SENSOR").time_usec
+    z_at_disconnect = model.z_m
+    client.close()
+    again = Client(server.address[1])
+    t2 = again.next("HIL_SENSOR").time_usec
+    assert t2 > t
+    assert model.z_m == pytest.approx(z_at_disconnect, abs=0.02)  # one more step at most
+    assert server.connections == 2
+    again.close()
+
+
+def test_reset_on_connect_puts_the_vehicle_back_at_spawn(served):
+    start, _world, model, _ = served
+    server = start(reset_on_connect=True)
+    client = Client(server.address[1])
+    t = client.next("HIL_SENSOR").time_usec
+    for _ in range(200):
+        client.send(actuator(t, [0.0] * 4, flags=1))
+        t = client.next("HIL_SENSOR").time_usec
+    assert model.z_m > -9.0
+    client.close()
+    again = Client(server.address[1])
+    again.next("HIL_SENSOR")
+    assert model.z_m == pytest.approx(-10.0, abs=0.01)
+    again.close()
+
+
+def test_second_client_is_refused_while_one_is_connected(served):
+    start, _, _, _ = served
+    server = start()
+    first = Client(server.address[1])
+    t = first.next("HIL_SENSOR").time_usec
+    second = socket.create_connection(("127.0.0.1", server.address[1]), timeout=10.0)
+    first.send(actuator(t, [0.0] * 4, flags=1))
+    first.next("HIL_SENSOR")
+    assert second.recv(100) == b""  # closed by the server
+    assert server.refused == 1
+    second.close()
+    first.close()

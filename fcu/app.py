@@ -45,6 +45,7 @@ class FcuConfig:
     preset: str | None = None
     record_path: Path | None = None
     flights_dir: Path | None = None  # record into a file named by start time in this folder
+    foxglove: tuple[str, int] | None = None  # serve the Foxglove channels live (WebSocket)
 
 
 class RecordingTap:
@@ -149,6 +150,15 @@ def build_fcu(cfg: FcuConfig, *, on_ready=None) -> tuple[FcuRuntime, object]:
     autopilot = Autopilot(params, frame=cfg.frame)
 
     recorder = _make_recorder(cfg)
+    if cfg.foxglove is not None:
+        from logs.live import LiveView, LiveViewError, RecorderTee  # only for --foxglove
+
+        try:
+            live = LiveView(cfg.foxglove[0], cfg.foxglove[1])
+        except LiveViewError as exc:
+            raise ValueError(str(exc)) from None
+        print(f"fcu: Foxglove live view on ws://{live.host}:{live.port}", flush=True)
+        recorder = RecorderTee(recorder, live)
     runtime_ref: list[FcuRuntime] = []
 
     def now_us() -> int:

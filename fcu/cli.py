@@ -61,6 +61,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--flights-dir", default="flights", help="folder for recordings named by start time"
     )
+    p.add_argument(
+        "--foxglove",
+        nargs="?",
+        const="127.0.0.1:8765",
+        default=None,
+        metavar="HOST:PORT",
+        help="serve the 3D/map channels live to Foxglove over WebSocket (default 127.0.0.1:8765)",
+    )
     return p
 
 
@@ -83,6 +91,7 @@ def main(argv: list[str] | None = None) -> int:
         preset=args.preset,
         record_path=None if args.no_record or not args.record else Path(args.record),
         flights_dir=None if args.no_record or args.record else Path(args.flights_dir),
+        foxglove=_host_port(args.foxglove, "--foxglove", parser) if args.foxglove else None,
     )
     if outs is not None:
         cfg.outs = outs
@@ -106,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         print(f"fcu: cannot open a link: {exc}", file=sys.stderr)
         return 1
-    except ValueError as exc:
+    except ValueError as exc:  # includes logs.live.LiveViewError (port taken, ...)
         print(f"fcu: {exc}", file=sys.stderr)
         return 2
     links = ", ".join(

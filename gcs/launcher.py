@@ -60,6 +60,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--flights-dir", default="flights", help="folder for recordings named by start time"
     )
+    p.add_argument(
+        "--foxglove",
+        nargs="?",
+        const="127.0.0.1:8765",
+        default=None,
+        metavar="HOST:PORT",
+        help="serve the flight live to Foxglove (3D + map) over WebSocket",
+    )
     p.add_argument("--quiet", action="store_true", help="do not echo the children's output")
     return p
 
@@ -183,6 +191,8 @@ def main(argv: list[str] | None = None) -> int:
         fcu_cmd += ["--record", args.record]
     else:
         fcu_cmd += ["--flights-dir", args.flights_dir]
+    if args.foxglove:
+        fcu_cmd += ["--foxglove", args.foxglove]
     spawn("fcu", fcu_cmd)
     ready = wait_for("fcu", "fcu: ready")
     if ready is None:
@@ -201,6 +211,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  TCP (Mission Planner):     tcp:127.0.0.1:{args.tcp}")
     if ready:
         print(f"  {ready}")
+    if args.foxglove:
+        print(f"  Foxglove (live 3D/map):    ws://{args.foxglove}  (Open connection > Foxglove WS)")
     print("  Ctrl-C stops both processes.", flush=True)
 
     # Supervise: any child ending ends the stack.

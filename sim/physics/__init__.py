@@ -1,0 +1,52 @@
+"""sim.physics: the pure physics core (paper model: rigid body, DC motors, rotor aero, wind).
+
+Public API: `load_airframe`, `list_airframes`, `AirframeError`, `Airframe`,
+`EnvironmentConfig`, `WindConfig`, `Gust`, `VehicleModel`, `VehicleState`, and the numba
+kernel `step(x, u, dt_s, p, noise) -> x_new` with `build_params`; `linearize_hover`,
+`impulse_response_comparison` and `render_impulse_comparison` (the paper's sec. 1 check).
+"""
+
+from sim.physics.airframe import (
+    Airframe,
+    AirframeError,
+    BatteryParams,
+    MotorParams,
+    RotorParams,
+    list_airframes,
+    load_airframe,
+)
+from sim.physics.dynamics import advance_n, outputs, step
+from sim.physics.environment import EnvironmentConfig, Gust, WindConfig, isa_density_kg_m3
+from sim.physics.linearize import (
+    ImpulseComparison,
+    impulse_response_comparison,
+    linearize_hover,
+    render_impulse_comparison,
+)
+from sim.physics.params import build_params
+from sim.physics.state import VehicleState
+from sim.physics.vehicle import VehicleModel
+
+__all__ = [
+    "Airframe",
+    "AirframeError",
+    "BatteryParams",
+    "EnvironmentConfig",
+    "Gust",
+    "ImpulseComparison",
+    "MotorParams",
+    "RotorParams",
+    "VehicleModel",
+    "VehicleState",
+    "WindConfig",
+    "advance_n",
+    "build_params",
+    "impulse_response_comparison",
+    "isa_density_kg_m3",
+    "linearize_hover",
+    "list_airframes",
+    "load_airframe",
+    "outputs",
+    "render_impulse_comparison",
+    "step",
+]

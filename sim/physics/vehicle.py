@@ -1,0 +1,284 @@
+"""VehicleModel: the stateful wrapper the sim process drives (HIL server, CLI, tests).
+
+Holds the flat state vector, the parameter vector and the seeded random generator; each
+`advance()` integrates ceil(duration * rate) equal RK4 sub-steps in one numba call with the
+motor command held, then returns a `VehicleState` snapshot. No I/O and no clock: time is
+the integrated simulation time. Same seed + same inputs -> bit-identical trajectory.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from sim.physics import layout as L
+from sim.physics.airframe import RHO_SEA_LEVEL_KG_M3, Airframe
+from sim.physics.dynamics import advance_n, outputs
+from sim.physics.environment import EnvironmentConfig, WindConfig
+from sim.physics.params import build_params, set_disturbance_params, set_wind_params
+from sim.physics.state import VehicleState
+
+MAX_SUBSTEPS_PER_CALL = 10_000_000
+RK4_STABLE_LAMBDA_DT = 2.5  # RK4's real-axis stability limit is 2.785
+
+
+class VehicleModel:
+    """A simulated quadcopter: rigid body, DC motors, battery, rotor aero, ground, wind.
+
+    `motor_cmd_norm` is the ESC command per motor, 0..1, in ArduCopter motor order (values
+    outside are clipped, like an ESC's input range). `rig_axis` ("roll", "pitch", "yaw")
+    pins the CG and frees exactly one body rotation axis: the paper's one-axis test rig.
+    """
+
+    def __init__(
+        self,
+        airframe: Airframe,
+        *,
+        environment: EnvironmentConfig | None = None,
+        wind: WindConfig | None = None,
+        seed: int = 0,
+        spawn_alt_m: float = 0.0,
+        physics_rate_hz: float = 1000.0,
+        rig_axis: str | None = None,
+    ) -> None:
+        if not isinstance(airframe, Airframe):
+            raise TypeError(f"airframe must be an Airframe, got {type(airframe).__name__}")
+        if not (isinstance(physics_rate_hz, int | float) and math.isfinite(physics_rate_hz)):
+            raise ValueError(f"physics_rate_hz must be a finite number, got {physics_rate_hz!r}")
+        if not 10.0 <= physics_rate_hz <= 100_000.0:
+            raise ValueError(f"physics_rate_hz must be in [10, 100000], got {physics_rate_hz}")
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+        self._airframe = airframe
+        self._environment = environment if environment is not None else EnvironmentConfig()
+        self._wind = wind if wind is not None else WindConfig()
+        self._seed = int(seed)
+        self._rate_hz = float(physics_rate_hz)
+        self._rig_axis = rig_axis
+        self._force = np.zeros(3)
+        self._torque = np.zeros(3)
+        self._p = build_params(
+            airframe,
+            self._environment,
+            self._wind,
+            physics_rate_hz=self._rate_hz,
+            rig_axis=rig_axis,
+        )
+        self._cmd = np.zeros(4)
+        self._x = np.zeros(L.N_STATE)
+        self._rng = np.random.default_rng(self._seed)
+        self._stiffness_error = self._check_stiffness()
+        self.reset(spawn_alt_m)
+
+    # ---- properties ---------------------------------------------------------------------
+    @property
+    def time_s(self) -> float:
+        """Simulated time since the last reset, s."""
+        return float(self._x[L.X_TIME])
+
+    @property
+    def airframe(self) -> Airframe:
+        """The airframe this model flies."""
+        return self._airframe
+
+    @property
+    def environment(self) -> EnvironmentConfig:
+        """The environment settings."""
+        return self._environment
+
+    @property
+    def wind(self) -> WindConfig:
+        """The current wind settings."""
+        return self._wind
+
+    @property
+    def physics_rate_hz(self) -> float:
+        """Maximum physics sub-step rate; `advance` uses equal steps at or above it, Hz."""
+        return self._rate_hz
+
+    @property
+    def params(self) -> np.ndarray:
+        """A copy of the kernel parameter vector (see `sim.physics.layout`)."""
+        return self._p.copy()
+
+    def state_vector(self) -> np.ndarray:
+        """A copy of the kernel state vector (see `sim.physics.layout`)."""
+        return self._x.copy()
+
+    def _check_stiffness(self) -> str | None:
+        """Why RK4 at this rate would be unstable for this airframe's motors, or None."""
+        af = self._airframe
+        mot = af.motor
+        rho_ratio = self._environment.density_at_home_kg_m3() / RHO_SEA_LEVEL_KG_M3
+        w_max = af.rotor.omega_max_rad_s
+        if mot.model == "first_order":
+            lam = 1.0 / min(mot.tau_up_s, mot.tau_down_s)
+        else:
+            damping = 2.0 * af.rotor.torque_coeff_nm_s2 * rho_ratio * w_max
+            damping += mot.ke_v_s_rad**2 / mot.resistance_ohm + mot.friction_nm_s_rad
+            lam = damping / af.rotor.inertia_kg_m2
+            if mot.inductance_h > 0.0:
+                lam = max(lam, mot.resistance_ohm / mot.inductance_h)
+        if lam / self._rate_hz > RK4_STABLE_LAMBDA_DT:
+            need = lam / RK4_STABLE_LAMBDA_DT
+            return (
+                f"airframe {af.name!r}: motor dynamics too stiff for RK4 at "
+                f"{self._rate_hz:g} Hz (fastest pole {lam:.3g} 1/s needs >= {need:.3g} Hz)"
+            )
+        return None
+
+    # ---- stepping -----------------------------------------------------------------------
+    def advance(self, motor_cmd_norm: Sequence[float], duration_s: float) -> VehicleState:
+        """Integrate `duration_s` with the command held; ceil(duration * rate) RK4 sub-steps.
+
+        Raises ValueError for bad input, or when the airframe's motor dynamics are too stiff
+        for the physics rate (e.g. the forced `kisilowski2020_literal` preset).
+        """
+        if self._stiffness_error is not None:
+            raise ValueError(self._stiffness_error)
+        cmd = self._check_cmd(motor_cmd_norm)
+        if not (isinstance(duration_s, int | float | np.floating) and math.isfinite(duration_s)):
+            raise ValueError(f"duration_s must be a finite number, got {duration_s!r}")
+        if duration_s < 0.0:
+            raise ValueError(f"duration_s must be >= 0, got {duration_s}")
+        self._cmd = cmd
+        n = math.ceil(duration_s * self._rate_hz - 1e-9)
+        if n > MAX_SUBSTEPS_PER_CALL:
+            raise ValueError(f"duration_s {duration_s} is too long for one call")
+        if n > 0:
+            noise = self._rng.standard_normal((n, L.N_NOISE))
+            advance_n(self._x, cmd, duration_s / n, n, self._p, noise)
+        return self.state()
+
+    def state(self) -> VehicleState:
+        """Snapshot of the current state (with forces, currents and thrusts evaluated now)."""
+        x = self._x
+        y = outputs(x, self._cmd, self._p)
+        capacity = self._p[L.P_CAPACITY]
+        soc = 1.0 - x[L.X_CHARGE] / capacity if math.isfinite(capacity) else 1.0
+        return VehicleState(
+            time_s=float(x[L.X_TIME]),
+            pos_ned_m=x[L.X_POS : L.X_POS + 3].copy(),
+            vel_ned_m_s=x[L.X_VEL : L.X_VEL + 3].copy(),
+            q_wxyz=x[L.X_QUAT : L.X_QUAT + 4].copy(),
+            omega_frd_rad_s=x[L.X_OMEGA : L.X_OMEGA + 3].copy(),
+            accel_ned_m_s2=y[L.Y_ACCEL_NED : L.Y_ACCEL_NED + 3].copy(),
+            specific_force_frd_m_s2=y[L.Y_SPECIFIC_FORCE : L.Y_SPECIFIC_FORCE + 3].copy(),
+            motor_omega_rad_s=x[L.X_MOTOR_W : L.X_MOTOR_W + 4].copy(),
+            motor_current_a=y[L.Y_MOTOR_I : L.Y_MOTOR_I + 4].copy(),
+            rotor_thrust_n=y[L.Y_THRUST : L.Y_THRUST + 4].copy(),
+            force_frd_n=y[L.Y_FORCE_FRD : L.Y_FORCE_FRD + 3].copy(),
+            moment_frd_nm=y[L.Y_MOMENT_FRD : L.Y_MOMENT_FRD + 3].copy(),
+            battery_voltage_v=float(y[L.Y_BATT_V]),
+            battery_current_a=float(y[L.Y_BATT_I]),
+            battery_soc=float(max(soc, 0.0)),
+            wind_ned_m_s=y[L.Y_WIND_NED : L.Y_WIND_NED + 3].copy(),
+            on_ground=bool(x[L.X_CONTACT] > 0.5),
+        )
+
+    # ---- run-time inputs ----------------------------------------------------------------
+    def set_disturbance(self, force_frd_n: Sequence[float], torque_frd_nm: Sequence[float]) -> None:
+        """Set the paper's disturbance vector W: a body-frame force (N) and torque (N m)."""
+        set_disturbance_params(self._p, force_frd_n, torque_frd_nm)
+        self._force = self._p[L.P_DIST_F : L.P_DIST_F + 3].copy()
+        self._torque = self._p[L.P_DIST_M : L.P_DIST_M + 3].copy()
+
+    def set_wind(self, wind: WindConfig) -> None:
+        """Replace the wind settings (turbulence filter states carry on)."""
+        if not isinstance(wind, WindConfig):
+            raise TypeError(f"wind must be a WindConfig, got {type(wind).__name__}")
+        set_wind_params(self._p, wind)
+        self._wind = wind
+
+    def reset(
+        self, spawn_alt_m: float = 0.0, *, motor_omega_rad_s: Sequence[float] | None = None
+    ) -> None:
+        """Restart at time 0, level, heading north, `spawn_alt_m` above the ground (m).
+
+        On the ground the rotors are stopped; in the air they start at the hover speed
+        (trimmed) unless `motor_omega_rad_s` gives the four speeds. The battery is full and
+        the random generator is re-seeded, so a reset run repeats bit for bit.
+        """
+        if not (isinstance(spawn_alt_m, int | float) and math.isfinite(spawn_alt_m)):
+            raise ValueError(f"spawn_alt_m must be a finite number, got {spawn_alt_m!r}")
+        if spawn_alt_m < 0.0:
+            raise ValueError(
+                f"spawn_alt_m must be >= 0 (NED z = 0 is the ground), got {spawn_alt_m}"
+            )
+        x = np.zeros(L.N_STATE)
+        x[L.X_POS + 2] = -float(spawn_alt_m)
+        x[L.X_QUAT] = 1.0
+        if motor_omega_rad_s is not None:
+            w = np.asarray(motor_omega_rad_s, dtype=np.float64)
+            if w.shape != (4,) or not np.all(np.isfinite(w)) or np.any(w < 0.0):
+                raise ValueError("motor_omega_rad_s must be 4 finite speeds >= 0")
+        elif spawn_alt_m > 0.0 and self._rig_axis is None:
+            w = np.full(4, self.hover_rotor_speed_rad_s())
+        else:
+            w = np.zeros(4)
+        x[L.X_MOTOR_W : L.X_MOTOR_W + 4] = w
+        if self._airframe.motor.inductance_h > 0.0:
+            x[L.X_MOTOR_I : L.X_MOTOR_I + 4] = [self._steady_current_a(wi) for wi in w]
+        x[L.X_CONTACT] = 1.0 if (spawn_alt_m == 0.0 and self._environment.ground) else 0.0
+        self._p[L.P_RIG_POS : L.P_RIG_POS + 3] = x[L.X_POS : L.X_POS + 3]
+        self._x = x
+        self._cmd = np.zeros(4)
+        self._rng = np.random.default_rng(self._seed)
+
+    # ---- trims --------------------------------------------------------------------------
+    def hover_rotor_speed_rad_s(self) -> float:
+        """Rotor speed with 4 T = m g out of ground effect in still air at home density."""
+        af = self._airframe
+        rho_ratio = self._environment.density_at_home_kg_m3() / RHO_SEA_LEVEL_KG_M3
+        g = self._environment.gravity_m_s2
+        return math.sqrt(af.mass_kg * g / (4.0 * af.rotor.thrust_coeff_n_s2 * rho_ratio))
+
+    def hover_throttle(self) -> float:
+        """ESC command (0..1, all four motors) that hovers at full battery, still air."""
+        w = self.hover_rotor_speed_rad_s()
+        return float(self.throttle_for_rotor_speeds([w, w, w, w])[0])
+
+    def throttle_for_rotor_speeds(self, omega_rad_s: Sequence[float]) -> np.ndarray:
+        """ESC commands holding the four rotors at these speeds in steady state (full battery).
+
+        Hover aerodynamics (Q = d w^2) and the battery sag of the whole load are included.
+        Commands above 1 mean the speed is out of reach.
+        """
+        w = np.asarray(omega_rad_s, dtype=np.float64)
+        if w.shape != (4,) or not np.all(np.isfinite(w)) or np.any(w < 0.0):
+            raise ValueError("omega_rad_s must be 4 finite speeds >= 0")
+        af = self._airframe
+        mot = af.motor
+        bat = af.battery
+        if mot.model == "first_order":
+            return w / af.rotor.omega_max_rad_s
+        currents = np.array([self._steady_current_a(wi) for wi in w])
+        v_motor = mot.resistance_ohm * currents + mot.ke_v_s_rad * w
+        c0 = bat.full_voltage_v - bat.internal_resistance_ohm * bat.avionics_current_a
+        disc = c0 * c0 - 4.0 * bat.internal_resistance_ohm * float(np.sum(currents * v_motor))
+        if disc < 0.0:
+            return np.full(4, np.inf)
+        v_batt = 0.5 * (c0 + math.sqrt(disc))
+        return v_motor / v_batt
+
+    def _steady_current_a(self, omega: float) -> float:
+        af = self._airframe
+        rho_ratio = self._environment.density_at_home_kg_m3() / RHO_SEA_LEVEL_KG_M3
+        q = af.rotor.torque_coeff_nm_s2 * omega * omega * rho_ratio
+        q += af.motor.friction_nm_s_rad * omega
+        return q / af.motor.ke_v_s_rad
+
+    # ---- input checks -------------------------------------------------------------------
+    @staticmethod
+    def _check_cmd(motor_cmd_norm: Sequence[float]) -> np.ndarray:
+        try:
+            cmd = np.array(motor_cmd_norm, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"motor_cmd_norm must be 4 numbers, got {motor_cmd_norm!r}") from exc
+        if cmd.shape != (4,):
+            raise ValueError(f"motor_cmd_norm must be 4 numbers, got shape {cmd.shape}")
+        if not np.all(np.isfinite(cmd)):
+            raise ValueError(f"motor_cmd_norm must be finite, got {cmd.tolist()}")
+        return np.clip(cmd, 0.0, 1.0)

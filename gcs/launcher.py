@@ -9,6 +9,7 @@ if either child dies the other is stopped and the launcher exits non-zero naming
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import queue
 import signal
@@ -39,6 +40,14 @@ def build_parser() -> argparse.ArgumentParser:
         default="1",
         help="sim pacing: 1 = real time, N = N times real time, max = as fast as possible",
     )
+    p.add_argument(
+        "--stop-at",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="sim: pause the world like Gazebo's pause, at an exact sim time S (0 = never); "
+        "PARAM_SET SIM_STOP_AT later or 0 resumes",
+    )
     p.add_argument("--airframe", default="kisilowski2020", help="airframe preset name or TOML file")
     p.add_argument("--home", default=None, help="home LAT,LON,ALT_AMSL (deg, deg, m)")
     p.add_argument("--seed", type=int, default=0, help="seed for sensor noise and turbulence")
@@ -53,6 +62,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--tcp", type=int, default=5760, help="fcu TCP server port (-1 = off)")
     p.add_argument("--sysid", type=int, default=1, help="MAVLink system id of the vehicle")
+    p.add_argument(
+        "--frame",
+        choices=["X", "+"],
+        default=None,
+        help="autopilot motor layout (default: the airframe's, as the sim reports it)",
+    )
     p.add_argument("--params", default=None, help="parameter file the fcu loads and saves")
     rec = p.add_mutually_exclusive_group()
     rec.add_argument("--record", default=None, metavar="PATH", help="MCAP file to record to")
@@ -87,10 +102,22 @@ def _validate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None
             parser.error(f"--home must be LAT,LON,ALT, not {args.home!r}")
         if not (-90 <= lat <= 90 and -180 <= lon <= 180):
             parser.error(f"--home latitude/longitude out of range: {args.home!r}")
+    if not (math.isfinite(args.stop_at) and args.stop_at >= 0.0):
+        parser.error(f"--stop-at must be a time >= 0 s, not {args.stop_at!r}")
     for out in args.out or []:
         host, _, port = out.rpartition(":")
         if not host or not port.isdigit():
             parser.error(f"--out must be HOST:PORT, not {out!r}")
+
+
+def _frame_from_banner(banner: str) -> str:
+    """'kisilowski2020 (frame +), 400 Hz ...' -> '+'; X when the sim does not say."""
+    marker = "(frame "
+    i = banner.find(marker)
+    if i < 0:
+        return "X"
+    frame = banner[i + len(marker) :].split(")", 1)[0].strip()
+    return "+" if frame == "+" else "X"
 
 
 def _reader(child: Child, lines: queue.Queue[tuple[str, str | None]], echo: bool) -> None:
@@ -133,6 +160,8 @@ def main(argv: list[str] | None = None) -> int:
     ]  # fmt: skip
     if args.home:
         sim_cmd += ["--home", args.home]
+    if args.stop_at > 0.0:
+        sim_cmd += ["--stop-at", repr(args.stop_at)]
 
     lines: queue.Queue[tuple[str, str | None]] = queue.Queue()
     children: list[Child] = []
@@ -170,7 +199,8 @@ def main(argv: list[str] | None = None) -> int:
         return None
 
     spawn("sim", sim_cmd)
-    where = wait_for("sim", "sim: listening on tcp:")
+    banner = wait_for("sim", "sim: airframe ")
+    where = wait_for("sim", "sim: listening on tcp:") if banner is not None else None
     if where is None:
         _stop(children)
         if stopping.is_set():
@@ -179,7 +209,10 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     sim_port = where.rsplit(":", 1)[1]
 
+    # The autopilot's mixer must match the airframe's motor layout (the paper's preset is "+").
+    frame = args.frame or _frame_from_banner(banner or "")
     fcu_cmd = [py, "-m", "fcu", "--sim", f"tcp:127.0.0.1:{sim_port}", "--sysid", str(args.sysid)]
+    fcu_cmd += ["--frame", frame]
     for out in args.out or ["127.0.0.1:14550", "127.0.0.1:14540"]:
         fcu_cmd += ["--out", out]
     fcu_cmd += ["--tcp", str(args.tcp)]

@@ -1,8 +1,15 @@
 """`sim` command line: serve the HIL lockstep simulator, list airframes, linearize about hover.
 
-    sim [serve] [--airframe NAME|FILE] [--port 4560] [--speed 1|N|max] ...
+    sim [serve] [--airframe NAME|FILE] [--port 4560] [--speed 1|N|max] [--stop-at S] ...
     sim airframes
     sim linearize --airframe NAME [--out fig.png]
+    sim json [--port 9002] [--airframe NAME] [--home LAT,LON,ALT] [--speed 1|N|max]  (ArduPilot)
+
+`--stop-at S` (parameter SIM_STOP_AT): pause the world like Gazebo's pause, at an exact sim time.
+The sim takes no step after sim time S (the last HIL_SENSOR has time_usec = S) but keeps
+answering PARAM_*; setting SIM_STOP_AT to a later time, or 0, resumes. With a lockstep autopilot
+that forwards PARAM_SET of SIM_* names (ours does), a test can stop at t, send GCS commands,
+and resume: the commands take effect at exactly t and the flight is bit-identical run to run.
 
 Bad arguments exit with status 2 and a one-line reason; SIGINT/SIGTERM end `serve` with 0.
 """
@@ -20,10 +27,10 @@ import numpy as np
 from sim.geo import CMAC_HOME, GeoPoint, parse_home
 from sim.pacing import PacedClock, parse_speed
 from sim.sensors import SensorConfig, SensorSuite
-from sim.sim_params import SimParams
+from sim.sim_params import STOP_AT_MAX_S, SimParams
 from sim.world import SimWorld, step_us_for_rate, substeps_per_step
 
-SUBCOMMANDS = ("serve", "airframes", "linearize")
+SUBCOMMANDS = ("serve", "airframes", "linearize", "json")
 DEFAULT_AIRFRAME = "kisilowski2020"
 
 
@@ -44,6 +51,13 @@ def _nonneg_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
     if not (math.isfinite(value) and value >= 0.0):
         raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return value
+
+
+def _stop_at(text: str) -> float:
+    value = _nonneg_float(text)
+    if value > STOP_AT_MAX_S:
+        raise argparse.ArgumentTypeError(f"must be <= {STOP_AT_MAX_S:g} s, got {text!r}")
     return value
 
 
@@ -103,8 +117,12 @@ def build_parser() -> argparse.ArgumentParser:
         prog="sim",
         description="quadsitl simulator: paper-based quadcopter physics behind a PX4 "
         "simulator_mavlink HIL lockstep server. Without a subcommand, runs `serve`.",
+        epilog="serve --stop-at S: pause the world like Gazebo's pause, at an exact sim time: "
+        "after sim time S no step is taken (the last HIL_SENSOR has time_usec = S), the sim "
+        "keeps answering PARAM_*, and PARAM_SET SIM_STOP_AT to a later time (or 0) resumes. "
+        "See `sim serve --help` for every option.",
     )
-    sub = parser.add_subparsers(dest="command", metavar="{serve,airframes,linearize}")
+    sub = parser.add_subparsers(dest="command", metavar="{serve,airframes,linearize,json}")
 
     serve = sub.add_parser("serve", help="run the HIL lockstep server (default)")
     serve.add_argument("--airframe", default=DEFAULT_AIRFRAME, help="preset name or TOML file")
@@ -130,6 +148,14 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--seed", type=int, default=0, help="seed of every random process")
     serve.add_argument(
         "--speed", type=_speed, default=1.0, metavar="1|N|max", help="real-time factor or max"
+    )
+    serve.add_argument(
+        "--stop-at",
+        type=_stop_at,
+        default=0.0,
+        metavar="S",
+        help="pause the world like Gazebo's pause, at an exact sim time: hold after sim time S "
+        "(s; 0 = never) while still answering PARAM_*; PARAM_SET SIM_STOP_AT later or 0 resumes",
     )
     serve.add_argument("--bind", default="127.0.0.1", help="listen address (default loopback)")
     serve.add_argument("--port", type=_port, default=4560, help="TCP port; 0 = pick a free one")
@@ -194,6 +220,21 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--compid", type=int, default=51, help="MAVLink component id of the sim")
 
     sub.add_parser("airframes", help="list airframe presets with mass and hover throttle")
+
+    # ---- `sim json`: ArduPilot's JSON SITL interface (sim/json_server.py) ----------------
+    js = sub.add_parser(
+        "json", help="serve ArduPilot's JSON SITL interface (arducopter --model JSON)"
+    )
+    js.add_argument("--airframe", default=DEFAULT_AIRFRAME, help="preset name or TOML file")
+    js.add_argument("--force-airframe", action="store_true")
+    js.add_argument("--home", type=_home, default=GeoPoint(*CMAC_HOME), metavar="LAT,LON,ALT")
+    js.add_argument("--speed", type=_speed, default=1.0, metavar="1|N|max")
+    js.add_argument("--bind", default="127.0.0.1", help="listen address (default loopback)")
+    js.add_argument("--port", type=_port, default=9002, help="UDP port; 0 = pick a free one")
+    js.add_argument("--seed", type=int, default=0, help="seed of every random process")
+    js.add_argument("--spawn-alt", type=_nonneg_float, default=0.0, metavar="M")
+    js.add_argument("--spawn-motors", choices=("hover", "stopped"), default="hover")
+    js.add_argument("--physics-rate", type=_positive_float, default=1000.0, metavar="HZ")
 
     lin = sub.add_parser("linearize", help="A, B about hover and the impulse comparison")
     lin.add_argument("--airframe", default=DEFAULT_AIRFRAME, help="preset name or TOML file")
@@ -266,6 +307,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
             "SIM_WIND_DIR": args.wind_dir % 360.0,
             "SIM_WIND_TURB": args.turbulence,
             "SIM_SPEEDUP": 0.0 if args.speed is None else args.speed,
+            "SIM_STOP_AT": args.stop_at,
         }
     )
     try:
@@ -308,8 +350,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
         return _fail(f"cannot listen on {args.bind}:{args.port}: {exc.strerror or exc}")
     server.install_signal_handlers()
     print(
-        f"sim: airframe {airframe.name}, {1e6 / step_us:g} Hz steps x {substeps} RK4 sub-steps "
-        f"({physics_rate_hz:g} Hz physics), speed {'max' if args.speed is None else args.speed}",
+        f"sim: airframe {airframe.name} (frame {airframe.frame}), {1e6 / step_us:g} Hz steps "
+        f"x {substeps} RK4 sub-steps ({physics_rate_hz:g} Hz physics), "
+        f"speed {'max' if args.speed is None else args.speed}"
+        + (f", holds at t={args.stop_at:g} s (SIM_STOP_AT)" if args.stop_at > 0.0 else ""),
         file=sys.stderr,
         flush=True,
     )
@@ -376,6 +420,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return cmd_airframes(args)
     if args.command == "linearize":
         return cmd_linearize(args)
+    if args.command == "json":
+        from sim.json_server import cmd_json
+
+        return cmd_json(args)
     return cmd_serve(args)
 
 

@@ -10,6 +10,10 @@ cm/s, cdeg; HIL_STATE_QUATERNION degE7, mm, cm/s, milli-g; BATTERY_STATUS mV, cA
 ESC telemetry goes out as ArduPilot's ESC_TELEMETRY_1_TO_4 (rpm, V, A): pymavlink 2.4.50 ships no
 ESC_STATUS (291) in any dialect, and ArduPilot GCSs (MAVProxy, Mission Planner) display this one.
 
+Full ground truth (forces, moments, motor and battery internals) goes out beside
+HIL_STATE_QUATERNION as DEBUG_FLOAT_ARRAY (350): name "TRUTH", array_id 1, time_usec = sim time,
+`data[58]` float32 in the order of `TRUTH_FIELDS` (SI, NED/FRD, unused tail zero).
+
 Identity: the sim sends as sysid 1, compid 51 (MAV_COMP_ID_USER27) by default. PX4's side of the
 protocol ignores the ids; a distinct component id keeps sim traffic recognisable in merged logs.
 """
@@ -38,6 +42,42 @@ FIELD_TEMPERATURE = 1 << 12
 FIELDS_BARO = FIELD_ABS_PRESSURE | FIELD_PRESSURE_ALT | FIELD_TEMPERATURE
 
 LOCKSTEP_FLAG = 1  # HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
+_RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
+_ZEROS4 = (0, 0, 0, 0)
+
+#: DEBUG_FLOAT_ARRAY carrying the full ground truth: its name and array_id.
+TRUTH_NAME = "TRUTH"
+TRUTH_ARRAY_ID = 1
+TRUTH_DATA_LEN = 58  # DEBUG_FLOAT_ARRAY.data length on the wire
+
+#: The truth array's groups in wire order: (VehicleState field, number of floats). SI units;
+#: world NED, body FRD, q rotates body -> world; motors in ArduCopter order; on_ground 1.0/0.0.
+TRUTH_GROUPS: tuple[tuple[str, int], ...] = (
+    ("pos_ned_m", 3),
+    ("vel_ned_m_s", 3),
+    ("q_wxyz", 4),
+    ("omega_frd_rad_s", 3),
+    ("accel_ned_m_s2", 3),
+    ("motor_omega_rad_s", 4),
+    ("motor_current_a", 4),
+    ("rotor_thrust_n", 4),
+    ("force_frd_n", 3),
+    ("moment_frd_nm", 3),
+    ("battery_voltage_v", 1),
+    ("battery_current_a", 1),
+    ("battery_soc", 1),
+    ("wind_ned_m_s", 3),
+    ("on_ground", 1),
+)
+
+#: One name per float of DEBUG_FLOAT_ARRAY "TRUTH".data, in order: "pos_ned_m[0]" ... for
+#: vectors, the bare field name for scalars. data[len(TRUTH_FIELDS):] is zero.
+TRUTH_FIELDS: tuple[str, ...] = tuple(
+    name if size == 1 else f"{name}[{i}]" for name, size in TRUTH_GROUPS for i in range(size)
+)
+assert len(TRUTH_FIELDS) == 41 <= TRUTH_DATA_LEN
+_TRUTH_PAD = [0.0] * (TRUTH_DATA_LEN - len(TRUTH_FIELDS))
+_TRUTH_NAME_BYTES = TRUTH_NAME.encode("ascii")
 UINT16_UNKNOWN = 65535
 MOTOR_COUNT = 4
 
@@ -76,8 +116,15 @@ class HilEncoder:
         self._mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
 
     def pack(self, msg: mavlink2.MAVLink_message) -> bytes:
-        """Serialise any message with this link's ids and sequence."""
-        return msg.pack(self._mav)
+        """Serialise any message with this link's ids and the next sequence number.
+
+        pymavlink's `msg.pack(mav)` does not advance `mav.seq` (only `mav.send` does), so it
+        is advanced here: receivers use the sequence to count lost frames.
+        """
+        mav = self._mav
+        frame = msg.pack(mav)
+        mav.seq = (mav.seq + 1) & 0xFF
+        return frame
 
     def hil_sensor(self, r: SensorReadings, sensor_id: int = 0) -> bytes:
         """HIL_SENSOR with every field's latest value and the updated bits of this step."""
@@ -103,7 +150,7 @@ class HilEncoder:
             fields_updated(r),
             sensor_id,
         )
-        return msg.pack(self._mav)
+        return self.pack(msg)
 
     def hil_gps(self, gps: GpsReading, time_us: int) -> bytes:
         """HIL_GPS for one receiver solution (stamped with the time it is delivered)."""
@@ -130,7 +177,7 @@ class HilEncoder:
             0,
             0,  # yaw: not available
         )
-        return msg.pack(self._mav)
+        return self.pack(msg)
 
     def hil_state_quaternion(
         self, state: VehicleState, time_us: int, frame: LocalTangentFrame
@@ -161,7 +208,22 @@ class HilEncoder:
             _clip_int(sy * k, -32767, 32767),
             _clip_int(sz * k, -32767, 32767),
         )
-        return msg.pack(self._mav)
+        return self.pack(msg)
+
+    def truth_array(self, state: VehicleState, time_us: int) -> bytes:
+        """DEBUG_FLOAT_ARRAY "TRUTH": the `TRUTH_FIELDS` of `state`, stamped with sim time."""
+        data: list[float] = []
+        for name, size in TRUTH_GROUPS:
+            value = getattr(state, name)
+            if size == 1:
+                data.append(float(value))
+            else:
+                data += value.tolist()
+        data += _TRUTH_PAD
+        msg = mavlink2.MAVLink_debug_float_array_message(
+            time_us, _TRUTH_NAME_BYTES, TRUTH_ARRAY_ID, data
+        )
+        return self.pack(msg)
 
     def battery_status(self, state: VehicleState, consumed_mah: float, consumed_j: float) -> bytes:
         """BATTERY_STATUS: pack voltage (split over cell entries above 65.534 V), current, %."""
@@ -186,25 +248,24 @@ class HilEncoder:
             _clip_int(consumed_j / 100.0, -1, 2**31 - 1),  # hJ
             _clip_int(state.battery_soc * 100.0, 0, 100),
         )
-        return msg.pack(self._mav)
+        return self.pack(msg)
 
     def esc_telemetry(self, state: VehicleState) -> bytes:
         """ESC_TELEMETRY_1_TO_4: rpm, voltage (cV), current (cA) of the four motors."""
-        to_rpm = 60.0 / (2.0 * math.pi)
-        rpm = [_clip_int(w * to_rpm, 0, 65535) for w in state.motor_omega_rad_s.tolist()]
+        rpm = [_clip_int(w * _RAD_S_TO_RPM, 0, 65535) for w in state.motor_omega_rad_s.tolist()]
         volts_cv = _clip_int(state.battery_voltage_v * 100.0, 0, 65535)
         current_ca = [_clip_int(a * 100.0, 0, 65535) for a in state.motor_current_a.tolist()]
         msg = mavlink2.MAVLink_esc_telemetry_1_to_4_message(
-            [0] * 4, [volts_cv] * 4, current_ca, [0] * 4, rpm, [0] * 4
+            _ZEROS4, [volts_cv] * 4, current_ca, _ZEROS4, rpm, _ZEROS4
         )
-        return msg.pack(self._mav)
+        return self.pack(msg)
 
     def param_value(self, name: str, value: float, count: int, index: int) -> bytes:
         """PARAM_VALUE (REAL32) for one SIM_* parameter."""
         msg = mavlink2.MAVLink_param_value_message(
             name.encode("ascii"), float(value), mavlink2.MAV_PARAM_TYPE_REAL32, count, index
         )
-        return msg.pack(self._mav)
+        return self.pack(msg)
 
 
 # --- incoming -------------------------------------------------------------------------------

@@ -8,9 +8,10 @@ Two layers:
 
 Protocol, per step (one step = one HIL_SENSOR period, 2500 µs at the default 400 Hz):
 1. the world advances one period holding the latest motor command (zero until one arrives);
-2. the sim sends, in this order, whatever is due: HIL_GPS (GPS rate), HIL_STATE_QUATERNION
-   (truth rate, 100 Hz), BATTERY_STATUS (10 Hz), ESC_TELEMETRY_1_TO_4 (100 Hz), and last the
-   HIL_SENSOR (every step, `id` 0) that closes the step — so an autopilot that bundles
+2. the sim sends, in this order, whatever is due: HIL_GPS (GPS rate), HIL_STATE_QUATERNION and
+   DEBUG_FLOAT_ARRAY "TRUTH" (truth rate, 100 Hz; full ground truth, layout
+   `sim.hil_messages.TRUTH_FIELDS`), BATTERY_STATUS (10 Hz), ESC_TELEMETRY_1_TO_4 (100 Hz), and
+   last the HIL_SENSOR (every step, `id` 0) that closes the step — so an autopilot that bundles
    "everything since the previous HIL_SENSOR" gets this step's GPS with this step's IMU;
 3. lockstep: once any HIL_ACTUATOR_CONTROLS with flags bit 0 (LOCKSTEP) has arrived, the sim
    does not take the next step until the *answer* to the last HIL_SENSOR arrived: an
@@ -22,6 +23,10 @@ Protocol, per step (one step = one HIL_SENSOR period, 2500 µs at the default 40
    step and the run is deterministic. A client that stays silent (PX4 needs a sensor stream
    to boot before it answers) then gets sensors paced in real time (x speed; 'max' paces at 1x
    until lockstep, since a non-lockstep client cannot keep up with an unpaced sim).
+Stop-at (SIM_STOP_AT / `--stop-at S`): pause the world like Gazebo's pause, at an exact sim time.
+After the step that reaches the stop time (its HIL_SENSOR is the last one sent, time_usec = the
+stop time) no step is taken, but the server keeps reading the socket and answering PARAM_*;
+a PARAM_SET of SIM_STOP_AT to a later time (or 0) resumes, paced from the moment of resuming.
 While no client is connected the world is frozen (sim time does not advance). On reconnect the
 world keeps its state (the vehicle stays where it was, motors command zero until the new client
 answers) unless `reset_on_connect`, which puts it back at the spawn point at rest; sim time
@@ -131,7 +136,10 @@ class HilSession:
         yet): the first HIL_SENSOR waits for its answer too, so a client that answers every
         sensor gets a deterministic run from its first step; `end_handshake()` gives up on a
         client that needs a sensor stream first (PX4 starts answering only after it booted).
+        Never while the world is held at SIM_STOP_AT.
         """
+        if self.world.held:
+            return False
         return not (self.awaiting_answer and (self.lockstep or self.handshake))
 
     def end_handshake(self) -> None:
@@ -139,8 +147,16 @@ class HilSession:
         self.handshake = False
 
     def step(self) -> bytes:
-        """Advance the world one step and return this step's messages (HIL_SENSOR last)."""
+        """Advance the world one step and return this step's messages (HIL_SENSOR last).
+
+        RuntimeError while the world is held at SIM_STOP_AT (check `ready()` first).
+        """
         world = self.world
+        if world.held:
+            raise RuntimeError(
+                f"the world is held at t={world.time_us} us (SIM_STOP_AT); "
+                "set SIM_STOP_AT later or to 0 to resume"
+            )
         state, readings = world.step(self.motor_cmd_norm)
         t_us = world.time_us
         enc = self.encoder
@@ -149,6 +165,7 @@ class HilSession:
             out.append(enc.hil_gps(readings.gps, t_us))
         if self._truth.due(t_us):
             out.append(enc.hil_state_quaternion(state, t_us, world.sensors.frame))
+            out.append(enc.truth_array(state, t_us))
         if self._battery.due(t_us):
             out.append(enc.battery_status(state, world.consumed_mah, world.consumed_j))
         if self._esc.due(t_us):
@@ -373,6 +390,18 @@ class HilServer:
         self._say(f"refused a second client from {peer[0]}:{peer[1]} (one autopilot at a time)")
         extra.close()
 
+    def _hold_changed(self, held: bool) -> bool:
+        """Say so when the world starts or stops holding at SIM_STOP_AT; re-anchor pacing."""
+        t_s = self.session.world.time_us / 1e6
+        if held:
+            self._say(f"holding at t={t_s:.6f} s (SIM_STOP_AT); set it later or to 0 to resume")
+        else:
+            stop_us = self.session.world.stop_at_us
+            until = f"until t={stop_us / 1e6:.6f} s" if stop_us else "(no stop time)"
+            self._say(f"resumed at t={t_s:.6f} s {until}")
+            self.clock.reanchor(self.session.world.time_us)
+        return held
+
     def _serve(self, conn: socket.socket) -> socket.socket | None:
         """Serve one client until it leaves; returns a client that connected as it left."""
         session = self.session
@@ -388,6 +417,7 @@ class HilServer:
             session.world.reset_vehicle()
         self.clock.set_speed(self._effective_speed(), session.world.time_us)
         was_lockstep = False
+        was_held = False  # a world already held when a client connects is announced
         sockets = [conn, self._listener]
         wall = time.monotonic
         corrupt_since_s: float | None = None
@@ -421,6 +451,8 @@ class HilServer:
                         timeout_s = min(timeout_s, self.lockstep_resend_s)
                 else:
                     corrupt_since_s = None
+                if session.world.held != was_held:
+                    was_held = self._hold_changed(session.world.held)
                 if session.ready():
                     if session.lockstep != was_lockstep:
                         was_lockstep = session.lockstep

@@ -424,7 +424,8 @@ class SensorSuite:
     # --- GPS -------------------------------------------------------------------------------
     def _record_history(self, state: VehicleState, time_us: int, cfg: GpsConfig) -> None:
         hist = self._history
-        hist.append((time_us, state.pos_ned_m, state.vel_ned_m_s))
+        # copies: `state` may be the physics' live view, refilled at the next step
+        hist.append((time_us, state.pos_ned_m.copy(), state.vel_ned_m_s.copy()))
         keep_from_us = time_us - int(cfg.lag_ms * 1000.0) - 1
         while len(hist) > 1 and hist[1][0] <= keep_from_us:
             hist.popleft()

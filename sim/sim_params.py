@@ -4,14 +4,19 @@ Names follow ArduPilot's SITL parameters where one exists (SIM_WIND_SPD, SIM_GPS
 the paper's disturbance vector W (eq. 8-9) is SIM_DIST_FX/FY/FZ (N, body FRD) and
 SIM_DIST_MX/MY/MZ (N m, body FRD). Units are the wire units ArduPilot uses (deg, deg/s, mGauss,
 ms); the sim converts them to SI when it applies them. One declaration per parameter, never
-renamed. A PARAM_SET outside [min, max] is clamped; a non-finite value is refused (the reply
-carries the unchanged value).
+renamed (new ones are appended, so PARAM indices never move). SIM_STOP_AT pauses the world
+at an exact sim time (see `sim.world`). A PARAM_SET outside [min, max] is clamped; a non-finite
+value is refused (the reply carries the unchanged value).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+#: Largest SIM_STOP_AT: the wire carries it as float32, whose resolution (one ulp) stays below
+#: one 400 Hz step (2500 µs) up to 32768 s; `sim.world.stop_step_for` snaps within half an ulp.
+STOP_AT_MAX_S = 32768.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -44,6 +49,9 @@ SIM_PARAM_SPECS: tuple[SimParamSpec, ...] = (
     SimParamSpec("SIM_DIST_MX", 0.0, -100.0, 100.0, "N.m", "disturbance moment W, roll"),
     SimParamSpec("SIM_DIST_MY", 0.0, -100.0, 100.0, "N.m", "disturbance moment W, pitch"),
     SimParamSpec("SIM_DIST_MZ", 0.0, -100.0, 100.0, "N.m", "disturbance moment W, yaw"),
+    SimParamSpec(
+        "SIM_STOP_AT", 0.0, 0.0, STOP_AT_MAX_S, "s", "hold the world at this sim time, 0 = never"
+    ),
 )
 
 _SPECS = {spec.name: spec for spec in SIM_PARAM_SPECS}

@@ -8,6 +8,11 @@ and the wire timestamps never accumulate float error.
 Physics sub-steps: the requested physics rate is rounded *up* to an integer number of RK4
 sub-steps per sensor step, n = ceil(physics_rate_hz x step_s); the model then runs at exactly
 n / step_s Hz (1 kHz requested at 400 Hz sensors -> 3 sub-steps -> 1200 Hz).
+
+Stop-at (SIM_STOP_AT, `sim serve --stop-at S`): pause the world like Gazebo's pause, at an exact
+sim time. The step that reaches the stop time is taken; after it `held` is True and the HIL
+server takes no further step (and sends no HIL_SENSOR) until SIM_STOP_AT is set to a later time
+or to 0, while it keeps answering PARAM_* — so a test can deliver commands at exact sim times.
 """
 
 from __future__ import annotations
@@ -20,12 +25,21 @@ from typing import Protocol
 import numpy as np
 
 from sim.physics.state import VehicleState
+from sim.physics.view import VehicleView
 from sim.sensors import SensorReadings, SensorSuite
 from sim.sim_params import SimParams
 
+#: Ground truth as the world hands it out: a snapshot, or the fast path's live view.
+Truth = VehicleState | VehicleView
+
 
 class VehicleModelLike(Protocol):
-    """What the world needs from `sim.physics.VehicleModel`."""
+    """What the world needs from `sim.physics.VehicleModel`.
+
+    A model that also has the lockstep hot path `advance_fast(cmd, dt, out)` + `view()` +
+    `outputs_into(out)` (VehicleModel does) is driven through it: no `VehicleState` snapshot
+    and no array allocation per step, bit for bit the same numbers.
+    """
 
     def advance(self, motor_cmd_norm: Sequence[float], duration_s: float) -> VehicleState: ...
     def state(self) -> VehicleState: ...
@@ -42,6 +56,23 @@ def substeps_per_step(physics_rate_hz: float, step_us: int) -> int:
     if not (math.isfinite(physics_rate_hz) and physics_rate_hz > 0.0):
         raise ValueError(f"physics rate must be > 0 Hz, got {physics_rate_hz!r}")
     return max(1, math.ceil(physics_rate_hz * step_us * 1e-6 - 1e-9))
+
+
+def stop_step_for(stop_at_s: float, step_us: int) -> int:
+    """The step count at which the world holds for a stop time of `stop_at_s` (0 = never).
+
+    The first step whose time is at or after the stop time, with half a float32 ulp of slack:
+    SIM_STOP_AT travels as float32, so 1.1 s arrives as 1.10000002 s and must still stop at the
+    1.1 s step, not one step later. Exact for stop times on the step grid while one float32 ulp
+    is below one step (up to 32768 s at 400 Hz). A stop time that is not on the grid holds at
+    the next step after it.
+    """
+    if not (math.isfinite(stop_at_s) and stop_at_s >= 0.0):
+        raise ValueError(f"stop time must be >= 0 s, got {stop_at_s!r}")
+    if stop_at_s == 0.0:
+        return 0
+    half_ulp_s = 0.5 * float(np.spacing(np.float32(stop_at_s)))
+    return max(1, math.ceil((stop_at_s - half_ulp_s) * 1e6 / step_us))
 
 
 def step_us_for_rate(sensor_rate_hz: float) -> int:
@@ -81,9 +112,13 @@ class SimWorld:
         self.steps = 0
         self.consumed_mah = 0.0
         self.consumed_j = 0.0
+        self.stop_step = 0
         if self.spawn_motors_stopped:
             model.reset(self.spawn_alt_m, motor_omega_rad_s=(0.0, 0.0, 0.0, 0.0))
-        self._state = model.state()
+        self._fast = all(hasattr(model, n) for n in ("advance_fast", "view", "outputs_into"))
+        self._cmd_buf = np.zeros(4)
+        self._view = model.view() if self._fast else None
+        self._state = self._view if self._fast else model.state()
         self.apply_all_params()
 
     @property
@@ -92,14 +127,40 @@ class SimWorld:
         return self.steps * self.step_us
 
     @property
-    def state(self) -> VehicleState:
-        """Latest ground truth."""
+    def held(self) -> bool:
+        """True while the world is paused at SIM_STOP_AT (see the module doc)."""
+        return 0 < self.stop_step <= self.steps
+
+    @property
+    def stop_at_us(self) -> int:
+        """Sim time at which the world holds (integer µs); 0 = never."""
+        return self.stop_step * self.step_us
+
+    @property
+    def state(self) -> Truth:
+        """Latest ground truth. With a fast-path model this is a live `VehicleView` that the
+        next step refills: keep `.snapshot()` (or copies), not the object."""
         return self._state
 
-    def step(self, motor_cmd_norm: Sequence[float]) -> tuple[VehicleState, SensorReadings]:
-        """Hold `motor_cmd_norm` (4 x 0..1) for one step, then sample the sensors."""
+    def step(self, motor_cmd_norm: Sequence[float]) -> tuple[Truth, SensorReadings]:
+        """Hold `motor_cmd_norm` (4 x 0..1) for one step, then sample the sensors.
+
+        The returned truth is valid until the next step (see `state`).
+        """
         dt_s = self.step_us * 1e-6
-        state = self.model.advance(motor_cmd_norm, dt_s)
+        if self._fast:
+            cmd = self._cmd_buf
+            try:
+                cmd[:] = motor_cmd_norm
+            except (TypeError, ValueError) as exc:
+                raise ValueError(
+                    f"motor_cmd_norm must be 4 numbers, got {motor_cmd_norm!r}"
+                ) from exc
+            view = self._view
+            self.model.advance_fast(cmd, dt_s, view.buf)
+            state = view
+        else:
+            state = self.model.advance(motor_cmd_norm, dt_s)
         self.steps += 1
         self._state = state
         current_a = float(state.battery_current_a)
@@ -118,7 +179,10 @@ class SimWorld:
             self.model.reset(self.spawn_alt_m, motor_omega_rad_s=(0.0, 0.0, 0.0, 0.0))
         else:
             self.model.reset(self.spawn_alt_m)
-        self._state = self.model.state()
+        if self._fast:
+            self.model.outputs_into(self._view.buf)
+        else:
+            self._state = self.model.state()
         self.consumed_mah = 0.0
         self.consumed_j = 0.0
         self.apply_all_params()
@@ -132,6 +196,7 @@ class SimWorld:
 
     def apply_all_params(self) -> None:
         """Push every parameter's current value into the model and sensors."""
+        self._apply_stop_at()
         self._apply_disturbance()
         self._apply_sensor_params()
         if self._apply_wind is not None:
@@ -143,8 +208,13 @@ class SimWorld:
         elif name.startswith("SIM_WIND_"):
             if self._apply_wind is not None:
                 self._apply_wind(self.params)
+        elif name == "SIM_STOP_AT":
+            self._apply_stop_at()
         elif name != "SIM_SPEEDUP":
             self._apply_sensor_params()
+
+    def _apply_stop_at(self) -> None:
+        self.stop_step = stop_step_for(self.params.get("SIM_STOP_AT"), self.step_us)
 
     def _apply_disturbance(self) -> None:
         p = self.params

@@ -1,7 +1,8 @@
 """sim.physics: the pure physics core (paper model: rigid body, DC motors, rotor aero, wind).
 
 Public API: `load_airframe`, `list_airframes`, `AirframeError`, `Airframe`,
-`EnvironmentConfig`, `WindConfig`, `Gust`, `VehicleModel`, `VehicleState`, and the numba
+`EnvironmentConfig`, `WindConfig`, `Gust`, `VehicleModel`, `VehicleState`, `VehicleView`
+(the lockstep fast path's live read-out), and the numba
 kernel `step(x, u, dt_s, p, noise) -> x_new` with `build_params`; `linearize_hover`,
 `impulse_response_comparison` and `render_impulse_comparison` (the paper's sec. 1 check).
 """
@@ -26,6 +27,7 @@ from sim.physics.linearize import (
 from sim.physics.params import build_params
 from sim.physics.state import VehicleState
 from sim.physics.vehicle import VehicleModel
+from sim.physics.view import VehicleView
 
 __all__ = [
     "Airframe",
@@ -38,6 +40,7 @@ __all__ = [
     "RotorParams",
     "VehicleModel",
     "VehicleState",
+    "VehicleView",
     "WindConfig",
     "advance_n",
     "build_params",

@@ -530,3 +530,77 @@ def outputs(x, u, p):
     y = np.zeros(L.N_OUT)
     derivative(x, u, p, dx, y)
     return y
+
+
+# ---- fast path: in-place lockstep step + view accessor (no allocations per call) ----------
+@njit(cache=True)
+def load_command(src, u) -> bool:
+    """Copy 4 ESC commands src -> u clipped to [0, 1] (as `np.clip`); False if one is not finite.
+
+    On False, u is left untouched. Clipping keeps -0.0 as -0.0, like `np.clip`, so the fast
+    path sees exactly the command the snapshot path sees.
+    """
+    for i in range(4):
+        if not math.isfinite(src[i]):
+            return False
+    for i in range(4):
+        c = src[i]
+        if c < 0.0:
+            c = 0.0
+        elif c > 1.0:
+            c = 1.0
+        u[i] = c
+    return True
+
+
+@njit(cache=True)
+def view_into(x, u, p, work, v) -> None:
+    """Fill the view vector v (N_VIEW, see layout) from state x under command u. Pure.
+
+    Evaluates the diagnostics exactly as `outputs` does (one derivative call on a zeroed
+    output row of `work`), so v holds bit for bit the numbers of a `VehicleState` snapshot.
+    """
+    dx = work[0]
+    y = work[5]
+    for k in range(L.N_OUT):
+        y[k] = 0.0
+    derivative(x, u, p, dx, y)
+    v[L.V_TIME] = x[L.X_TIME]
+    for k in range(3):
+        v[L.V_POS + k] = x[L.X_POS + k]
+        v[L.V_VEL + k] = x[L.X_VEL + k]
+        v[L.V_OMEGA + k] = x[L.X_OMEGA + k]
+        v[L.V_ACCEL_NED + k] = y[L.Y_ACCEL_NED + k]
+        v[L.V_SPECIFIC_FORCE + k] = y[L.Y_SPECIFIC_FORCE + k]
+        v[L.V_FORCE_FRD + k] = y[L.Y_FORCE_FRD + k]
+        v[L.V_MOMENT_FRD + k] = y[L.Y_MOMENT_FRD + k]
+        v[L.V_WIND_NED + k] = y[L.Y_WIND_NED + k]
+    for k in range(4):
+        v[L.V_QUAT + k] = x[L.X_QUAT + k]
+        v[L.V_MOTOR_W + k] = x[L.X_MOTOR_W + k]
+        v[L.V_MOTOR_I + k] = y[L.Y_MOTOR_I + k]
+        v[L.V_THRUST + k] = y[L.Y_THRUST + k]
+    v[L.V_BATT_V] = y[L.Y_BATT_V]
+    v[L.V_BATT_I] = y[L.Y_BATT_I]
+    capacity = p[L.P_CAPACITY]
+    soc = 1.0 - x[L.X_CHARGE] / capacity if math.isfinite(capacity) else 1.0
+    v[L.V_BATT_SOC] = max(soc, 0.0)
+    v[L.V_ON_GROUND] = 1.0 if x[L.X_CONTACT] > 0.5 else 0.0
+
+
+@njit(cache=True)
+def advance_view_into(x, src, u, dt_s, n_steps, p, noise, work, v, fill_view) -> bool:
+    """The lockstep step in one call: load the command, n RK4 steps in place, fill the view.
+
+    `src`: the caller's 4 commands (copied, clipped, into u; False and nothing done if one is
+    not finite). `noise`: (>= n_steps, N_NOISE) standard normals; `work`: (6, N_WORK) scratch;
+    `v`: N_VIEW output, written only when `fill_view`. Same arithmetic as `advance_n` +
+    `outputs`, so the trajectory is bit-identical to the snapshot path.
+    """
+    if not load_command(src, u):
+        return False
+    for k in range(n_steps):
+        step_into(x, u, dt_s, p, noise[k], work)
+    if fill_view:
+        view_into(x, u, p, work, v)
+    return True

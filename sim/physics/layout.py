@@ -1,13 +1,16 @@
 """Index constants of the flat float64 vectors the numba physics kernel works on.
 
 Why flat vectors: the RK4 step is a `numba.njit` function, and numba is fastest on plain
-float64 arrays with compile-time integer indices. Three vectors exist:
+float64 arrays with compile-time integer indices. Four vectors exist:
 
 - the state `x` (length `N_STATE`): what the integrator carries from step to step;
 - the parameters `p` (length `N_PARAM`): built once from an `Airframe` plus environment and
   wind settings (`sim.physics.params.build_params`), read-only inside the kernel;
 - the outputs `y` (length `N_OUT`): diagnostics written by one derivative evaluation
-  (forces, currents, thrusts...), used for the `VehicleState` snapshot.
+  (forces, currents, thrusts...), used for the `VehicleState` snapshot;
+- the view `v` (length `N_VIEW`): what sensors, HIL and the JSON face need after a step
+  (state + outputs, `VehicleState`'s fields in its order), filled in place by the fast path
+  (`VehicleModel.advance_fast(..., out=v)`, `VehicleModel.outputs_into(v)`).
 
 All quantities SI; world NED, body FRD, quaternion (w, x, y, z) rotating FRD body -> NED world.
 Numba freezes these integers into compiled (and cached) kernels: after changing this file,
@@ -118,3 +121,23 @@ P_GUST = 107  # GUST_MAX blocks of 5: start_s, duration_s, peak north, east, dow
 GUST_MAX = 8
 GUST_STRIDE = 5
 N_PARAM = P_GUST + GUST_MAX * GUST_STRIDE  # 147
+
+# ---- view vector v (the fast path's accessor; mirrors VehicleState field by field) ------
+V_TIME = 0  # simulated time since reset, s
+V_POS = 1  # 1..3 position, NED, m
+V_VEL = 4  # 4..6 velocity, NED, m/s
+V_QUAT = 7  # 7..10 attitude quaternion (w, x, y, z), FRD body -> NED world
+V_OMEGA = 11  # 11..13 body rates, FRD, rad/s
+V_ACCEL_NED = 14  # 14..16 kinematic acceleration of the centre of mass, NED, m/s^2
+V_SPECIFIC_FORCE = 17  # 17..19 ideal accelerometer reading R^T (a - g), FRD, m/s^2
+V_MOTOR_W = 20  # 20..23 rotor speeds, rad/s, ArduCopter motor order
+V_MOTOR_I = 24  # 24..27 motor winding currents, A
+V_THRUST = 28  # 28..31 rotor thrusts, N
+V_FORCE_FRD = 32  # 32..34 total external force without gravity, FRD, N
+V_MOMENT_FRD = 35  # 35..37 total moment about the centre of mass, FRD, N m
+V_BATT_V = 38  # battery terminal voltage, V
+V_BATT_I = 39  # battery current, A
+V_BATT_SOC = 40  # battery state of charge, 0..1
+V_WIND_NED = 41  # 41..43 air velocity at the vehicle, NED, m/s
+V_ON_GROUND = 44  # 1.0 while resting on / sliding along the ground, else 0.0
+N_VIEW = 45

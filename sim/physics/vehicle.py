@@ -4,6 +4,11 @@ Holds the flat state vector, the parameter vector and the seeded random generato
 `advance()` integrates ceil(duration * rate) equal RK4 sub-steps in one numba call with the
 motor command held, then returns a `VehicleState` snapshot. No I/O and no clock: time is
 the integrated simulation time. Same seed + same inputs -> bit-identical trajectory.
+
+The lockstep hot path is `advance_fast(cmd, duration_s, out=view.buf)`: one numba call that
+loads the command, integrates and fills a preallocated `VehicleView` vector, with the noise
+buffer, scratch arrays and command array reused (no per-call array allocations). It is bit
+for bit the trajectory and numbers of `advance()` + `state()`.
 """
 
 from __future__ import annotations
@@ -15,10 +20,11 @@ import numpy as np
 
 from sim.physics import layout as L
 from sim.physics.airframe import RHO_SEA_LEVEL_KG_M3, Airframe
-from sim.physics.dynamics import advance_n, outputs
+from sim.physics.dynamics import N_WORK, advance_n, advance_view_into, outputs, view_into
 from sim.physics.environment import EnvironmentConfig, WindConfig
 from sim.physics.params import build_params, set_disturbance_params, set_wind_params
 from sim.physics.state import VehicleState
+from sim.physics.view import VehicleView
 
 MAX_SUBSTEPS_PER_CALL = 10_000_000
 RK4_STABLE_LAMBDA_DT = 2.5  # RK4's real-axis stability limit is 2.785
@@ -70,6 +76,15 @@ class VehicleModel:
         self._x = np.zeros(L.N_STATE)
         self._rng = np.random.default_rng(self._seed)
         self._stiffness_error = self._check_stiffness()
+        # fast-path scratch, reused by every advance_fast / outputs_into call
+        self._work = np.zeros((6, N_WORK))
+        self._noise_buf = np.zeros((0, L.N_NOISE))
+        self._fast_duration_s: float | None = None
+        self._fast_n = 0
+        self._fast_dt_s = 0.0
+        self._fast_noise = self._noise_buf
+        self._fast_out: np.ndarray | None = None
+        self._no_view = np.zeros(L.N_VIEW)
         self.reset(spawn_alt_m)
 
     # ---- properties ---------------------------------------------------------------------
@@ -151,6 +166,98 @@ class VehicleModel:
             noise = self._rng.standard_normal((n, L.N_NOISE))
             advance_n(self._x, cmd, duration_s / n, n, self._p, noise)
         return self.state()
+
+    def advance_fast(
+        self,
+        motor_cmd_norm: np.ndarray | Sequence[float],
+        duration_s: float,
+        out: np.ndarray | None = None,
+    ) -> None:
+        """`advance()` without the snapshot: integrate in place, optionally fill a view vector.
+
+        Same sub-steps, noise draws and arithmetic as `advance()`, so the trajectory is bit
+        identical. `out`: a C-contiguous float64 vector of `layout.N_VIEW` (e.g. a
+        `VehicleView.buf`) refilled with the post-step numbers `state()` would return.
+        Fastest with a float64 ndarray of shape (4,) as command (any 4-number sequence
+        works) and the same `duration_s` and `out` every call (both are checked once and
+        cached). Raises ValueError for bad input, like `advance()`.
+        """
+        if self._stiffness_error is not None:
+            raise ValueError(self._stiffness_error)
+        if duration_s != self._fast_duration_s or type(duration_s) is not float:
+            self._prepare_duration(duration_s)
+        if out is None:
+            fill = False
+            out = self._no_view
+        elif out is not self._fast_out:
+            self._check_view_buffer(out)
+            self._fast_out = out
+            fill = True
+        else:
+            fill = True
+        src = motor_cmd_norm
+        if not (
+            type(src) is np.ndarray
+            and src.dtype == np.float64
+            and src.ndim == 1
+            and src.shape[0] == 4
+        ):
+            src = self._check_cmd(src)
+        n = self._fast_n
+        noise = self._fast_noise
+        if n > 0:
+            self._rng.standard_normal(out=noise)
+        ok = advance_view_into(
+            self._x, src, self._cmd, self._fast_dt_s, n, self._p, noise, self._work, out, fill
+        )
+        if not ok:
+            self._check_cmd(src)  # raises with the standard message
+            raise ValueError(f"motor_cmd_norm must be finite, got {list(src)}")
+
+    def outputs_into(self, out: np.ndarray) -> None:
+        """Fill `out` (C-contiguous float64, `layout.N_VIEW`) with the current state's numbers.
+
+        The in-place counterpart of `state()`: same values bit for bit, no allocations.
+        """
+        if out is not self._fast_out:
+            self._check_view_buffer(out)
+        view_into(self._x, self._cmd, self._p, self._work, out)
+
+    def view(self) -> VehicleView:
+        """A new `VehicleView` holding the current numbers; refill it with
+        `advance_fast(cmd, dt, out=view.buf)` (the arrays are live views into `view.buf`)."""
+        v = VehicleView()
+        self.outputs_into(v.buf)
+        return v
+
+    def _prepare_duration(self, duration_s: float) -> None:
+        """Validate a fast-path duration and size the reusable noise buffer for it."""
+        if not (isinstance(duration_s, int | float | np.floating) and math.isfinite(duration_s)):
+            raise ValueError(f"duration_s must be a finite number, got {duration_s!r}")
+        if duration_s < 0.0:
+            raise ValueError(f"duration_s must be >= 0, got {duration_s}")
+        n = math.ceil(duration_s * self._rate_hz - 1e-9)
+        if n > MAX_SUBSTEPS_PER_CALL:
+            raise ValueError(f"duration_s {duration_s} is too long for one call")
+        if n > self._noise_buf.shape[0]:
+            self._noise_buf = np.zeros((n, L.N_NOISE))
+        self._fast_noise = self._noise_buf[:n]
+        self._fast_n = n
+        self._fast_dt_s = duration_s / n if n > 0 else 0.0
+        self._fast_duration_s = duration_s if type(duration_s) is float else None
+
+    @staticmethod
+    def _check_view_buffer(out: object) -> None:
+        if (
+            not isinstance(out, np.ndarray)
+            or out.dtype != np.float64
+            or out.shape != (L.N_VIEW,)
+            or not out.flags.c_contiguous
+            or not out.flags.writeable
+        ):
+            raise ValueError(
+                f"out must be a writeable C-contiguous float64 array of shape ({L.N_VIEW},)"
+            )
 
     def state(self) -> VehicleState:
         """Snapshot of the current state (with forces, currents and thrusts evaluated now)."""

@@ -1,13 +1,21 @@
-"""Lockstep HIL step rate: the real `sim` process at --speed max vs a minimal pymavlink client.
+"""Lockstep HIL step rate: the real `sim` process at --speed max vs a minimal pymavlink client
+and vs the real fcu.
 
 Prints steps/s and the real-time factor (sim seconds per wall second) for the two-process
-lockstep loop, and the in-process cost of one HilSession step (physics + sensors + encoding).
+lockstep loop, the sim time the real fcu reaches per wall second (read from its ATTITUDE
+time_boot_ms on a UDP GCS link), and the in-process cost of one HilSession step.
 """
 
 from __future__ import annotations
 
+import os
+import signal
 import socket
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -75,8 +83,13 @@ def test_in_process_session_step_cost():
         session.step()
     n = 8000
     t0 = time.perf_counter()
-    for _ in range(n):
-        model.advance((hover,) * 4, STEP_S)
+    if hasattr(model, "advance_fast"):  # the path SimWorld takes (no snapshot per step)
+        cmd, view = np.full(4, hover), model.view()
+        for _ in range(n):
+            model.advance_fast(cmd, STEP_S, view.buf)
+    else:
+        for _ in range(n):
+            model.advance((hover,) * 4, STEP_S)
     physics_us = (time.perf_counter() - t0) / n * 1e6
     t0 = time.perf_counter()
     for _ in range(n):
@@ -89,3 +102,69 @@ def test_in_process_session_step_cost():
         f" -> {1e6 / step_us * STEP_S:.0f}x real time without sockets or client"
     )
     assert step_us > 0
+
+
+def _free_udp_port() -> socket.socket:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    return sock
+
+
+def _fcu_sim_time_s(gcs: socket.socket, rx) -> float | None:
+    """Latest ATTITUDE.time_boot_ms (the fcu's clock = sim time) in what has arrived, s."""
+    latest = None
+    gcs.setblocking(False)
+    try:
+        while True:
+            data = gcs.recv(65536)
+            for msg in rx.parse_buffer(data) or []:
+                if msg.get_type() == "ATTITUDE":
+                    latest = msg.time_boot_ms / 1000.0
+    except BlockingIOError:
+        pass
+    return latest
+
+
+def _wait_sim_time(gcs: socket.socket, rx, timeout_s: float = 60.0) -> tuple[float, float]:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        t = _fcu_sim_time_s(gcs, rx)
+        if t is not None:
+            return t, time.monotonic()
+        time.sleep(0.05)
+    raise RuntimeError("the fcu sent no ATTITUDE")
+
+
+def test_real_fcu_lockstep_real_time_factor():
+    sim = start_sim("--airframe", "kisilowski2020")
+    gcs = _free_udp_port()
+    port = gcs.getsockname()[1]
+    params = Path(tempfile.mkdtemp(prefix="bench-fcu-")) / "bench.parm"
+    fcu = subprocess.Popen(
+        [sys.executable, "-m", "fcu", "--sim", sim.address, "--out", f"127.0.0.1:{port}",
+         "--tcp", "-1", "--no-record", "--params", str(params)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL,
+        env=dict(os.environ, PYTHONUNBUFFERED="1"), cwd=Path(__file__).resolve().parents[2],
+    )  # fmt: skip
+    rx = mavlink2.MAVLink(None)
+    try:
+        _wait_sim_time(gcs, rx)
+        time.sleep(2.0)  # warm-up
+        t0_sim, t0_wall = _wait_sim_time(gcs, rx)
+        time.sleep(10.0)
+        t1_sim, t1_wall = _wait_sim_time(gcs, rx)
+    finally:
+        fcu.send_signal(signal.SIGTERM)
+        try:
+            fcu.wait(timeout=10.0)
+        except subprocess.TimeoutExpired:
+            fcu.kill()
+            fcu.wait()
+        sim.stop()
+        gcs.close()
+    rtf = (t1_sim - t0_sim) / (t1_wall - t0_wall)
+    print(
+        f"\nHIL lockstep with the real fcu (disarmed, 400 Hz, sim --speed max): real-time factor "
+        f"{rtf:.2f}x, {rtf / STEP_S:,.0f} steps/s, {STEP_S / rtf * 1e6:.0f} µs per step"
+    )
+    assert rtf > 0

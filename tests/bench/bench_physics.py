@@ -84,3 +84,80 @@ def test_physics_steps_per_second_against_rotorpy():
         print(f"{name:<16} {best:>12,.0f} {median:>14,.0f} {loop:>13,.0f} {best / rotorpy:>9.0f}x")
     print(f"{'RotorPy 3 (cf)':<16} {rotorpy:>12,.0f}   (Multirotor.step, scipy solve_ivp RK45)")
     assert rotorpy > 0.0 and all(r[1] > 0.0 for r in rows)
+
+
+LOCKSTEP_STEPS = 800  # 2 s of 400 Hz lockstep
+LOCKSTEP_REPEATS = 5
+
+
+def _lockstep_us(name: str, turbulence_w20_m_s: float) -> tuple[float, float, float, float]:
+    """Best-of-N µs per 2.5 ms lockstep step (CPU time of this thread, so other processes'
+    load on a shared machine inflates it less): snapshot path, fast path with and without the
+    view, and the kernel floor (3 RK4 sub-steps + one output evaluation, no Python)."""
+    from sim.physics import layout as L
+    from sim.physics.dynamics import N_WORK, advance_view_into
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        af = load_airframe(name)
+    wind = WindConfig(turbulence_w20_m_s=turbulence_w20_m_s)
+    model = VehicleModel(af, spawn_alt_m=30.0, wind=wind, seed=1)
+    hover = np.full(4, model.hover_throttle())
+    view = model.view()
+    model.advance(hover, 0.01)
+    model.advance_fast(hover, 0.0025, out=view.buf)  # warm-up (numba cache)
+
+    def best(run) -> float:
+        times = []
+        for _ in range(LOCKSTEP_REPEATS):
+            model.reset(30.0)
+            t0 = time.thread_time()
+            run()
+            times.append(time.thread_time() - t0)
+        return min(times) / LOCKSTEP_STEPS * 1e6
+
+    def old() -> None:
+        for _ in range(LOCKSTEP_STEPS):
+            model.advance(hover, 0.0025)
+
+    def fast() -> None:
+        for _ in range(LOCKSTEP_STEPS):
+            model.advance_fast(hover, 0.0025, out=view.buf)
+
+    def fast_no_view() -> None:
+        for _ in range(LOCKSTEP_STEPS):
+            model.advance_fast(hover, 0.0025)
+
+    noise = np.zeros((3 * LOCKSTEP_STEPS, L.N_NOISE))
+    work = np.zeros((6, N_WORK))
+    cmd = np.empty(4)
+
+    def kernel() -> None:
+        for k in range(LOCKSTEP_STEPS):  # same work, one numba call per step, no RNG
+            advance_view_into(
+                model._x, hover, cmd, 0.0025 / 3, 3, model._p, noise[3 * k :], work, view.buf, True
+            )
+
+    result = best(old), best(fast), best(fast_no_view), best(kernel)
+    assert np.all(np.isfinite(view.buf)) and view.pos_ned_m[2] < -20.0
+    return result
+
+
+@pytest.mark.bench
+def test_lockstep_step_cost_snapshot_vs_fast_path():
+    rows = []
+    for name in ("kisilowski2020", "x500", "iris"):
+        for w20 in (0.0, 7.7):
+            rows.append((name, w20, *_lockstep_us(name, w20)))
+    print()
+    print("µs per 400 Hz lockstep step (advance 2.5 ms = 3 RK4 sub-steps + read-out), thread CPU")
+    print(
+        f"{'preset':<16} {'W20 m/s':>7} {'advance+state':>14} {'fast+view':>10} "
+        f"{'fast only':>10} {'kernel':>7} {'speed-up':>9}"
+    )
+    for name, w20, old, fast, fast_nv, kern in rows:
+        print(
+            f"{name:<16} {w20:>7.1f} {old:>14.1f} {fast:>10.1f} {fast_nv:>10.1f} {kern:>7.1f} "
+            f"{old / fast:>8.1f}x"
+        )
+    assert all(r[3] > 0.0 for r in rows)

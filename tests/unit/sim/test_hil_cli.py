@@ -19,6 +19,9 @@ from sim.cli import build_parser, main
         ["--physics-rate", "0"],
         ["--rig", "sideways"],
         ["--gust", "5,0,1"],
+        ["--stop-at", "-1"],
+        ["--stop-at", "soon"],
+        ["--stop-at", "40000"],
         ["serve", "--no-such-option"],
         ["frobnicate"],
     ],
@@ -44,6 +47,19 @@ def test_serve_is_the_default_subcommand_and_defaults_are_sane():
     assert args.home.lat_deg == pytest.approx(-35.363261)
     speed_max = build_parser().parse_args(["serve", "--speed", "max"])
     assert speed_max.speed is None
+    assert args.stop_at == 0.0
+    assert build_parser().parse_args(["serve", "--stop-at", "12.5"]).stop_at == 12.5
+
+
+def test_help_documents_stop_at_as_a_pause(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    top = capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["serve", "--help"])
+    serve = capsys.readouterr().out
+    for text in (top, serve):
+        assert "--stop-at" in text and "Gazebo's pause" in text
 
 
 def test_unknown_airframe_exits_2(capsys):

@@ -83,6 +83,7 @@ def test_each_step_ends_with_hil_sensor_and_streams_run_at_their_rates():
         "HIL_SENSOR": 399,
         "HIL_GPS": 10,
         "HIL_STATE_QUATERNION": 100,
+        "DEBUG_FLOAT_ARRAY": 100,  # "TRUTH", beside every HIL_STATE_QUATERNION
         "BATTERY_STATUS": 10,
         "ESC_TELEMETRY_1_TO_4": 100,
     }

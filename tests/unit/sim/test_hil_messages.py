@@ -181,3 +181,49 @@ def test_param_messages_decode():
 def test_encoder_refuses_bad_ids():
     with pytest.raises(ValueError, match="sysid"):
         HilEncoder(0, 51)
+
+
+def test_truth_array_carries_every_truth_field_in_the_documented_order():
+    from sim.hil_messages import TRUTH_FIELDS
+    from sim.physics.state import VehicleState
+
+    state = VehicleState(
+        time_s=1.25,
+        pos_ned_m=np.array([1.0, 2.0, -3.0]),
+        vel_ned_m_s=np.array([4.0, 5.0, 6.0]),
+        q_wxyz=np.array([0.5, 0.5, -0.5, 0.5]),
+        omega_frd_rad_s=np.array([0.7, 0.8, 0.9]),
+        accel_ned_m_s2=np.array([1.1, 1.2, 1.3]),
+        specific_force_frd_m_s2=np.array([99.0, 99.0, 99.0]),  # not in the array (IMU's job)
+        motor_omega_rad_s=np.array([801.0, 802.0, 803.0, 804.0]),
+        motor_current_a=np.array([2.1, 2.2, 2.3, 2.4]),
+        rotor_thrust_n=np.array([3.1, 3.2, 3.3, 3.4]),
+        force_frd_n=np.array([0.01, -0.02, -12.6]),
+        moment_frd_nm=np.array([0.001, -0.002, 0.003]),
+        battery_voltage_v=15.9,
+        battery_current_a=9.5,
+        battery_soc=0.875,
+        wind_ned_m_s=np.array([-3.0, 0.5, 0.25]),
+        on_ground=True,
+    )
+    (msg,) = parse(HilEncoder().truth_array(state, 1_250_000))
+    assert msg.get_type() == "DEBUG_FLOAT_ARRAY" and msg.get_msgId() == 350
+    assert msg.name == "TRUTH" and msg.array_id == 1 and msg.time_usec == 1_250_000
+    expected = [
+        1.0, 2.0, -3.0, 4.0, 5.0, 6.0, 0.5, 0.5, -0.5, 0.5, 0.7, 0.8, 0.9, 1.1, 1.2, 1.3,
+        801.0, 802.0, 803.0, 804.0, 2.1, 2.2, 2.3, 2.4, 3.1, 3.2, 3.3, 3.4,
+        0.01, -0.02, -12.6, 0.001, -0.002, 0.003, 15.9, 9.5, 0.875, -3.0, 0.5, 0.25, 1.0,
+    ]  # fmt: skip
+    assert len(msg.data) == 58 and len(TRUTH_FIELDS) == len(expected) == 41
+    assert list(msg.data[:41]) == pytest.approx(np.float32(expected).tolist(), rel=0, abs=0)
+    assert list(msg.data[41:]) == [0.0] * 17
+    assert TRUTH_FIELDS[:4] == ("pos_ned_m[0]", "pos_ned_m[1]", "pos_ned_m[2]", "vel_ned_m_s[0]")
+    assert TRUTH_FIELDS[28:34] == tuple(
+        [f"force_frd_n[{i}]" for i in range(3)] + [f"moment_frd_nm[{i}]" for i in range(3)]
+    )
+    assert TRUTH_FIELDS[-5:] == (
+        "battery_soc", "wind_ned_m_s[0]", "wind_ned_m_s[1]", "wind_ned_m_s[2]", "on_ground"
+    )  # fmt: skip
+    assert dict(zip(TRUTH_FIELDS, msg.data, strict=False))["battery_voltage_v"] == pytest.approx(
+        15.9, rel=1e-6
+    )

@@ -130,7 +130,13 @@ def main(argv: list[str] | None = None) -> int:
         for link in runtime.gcs.links:
             link.close()
         if recorder is not None:
-            recorder.close()
+            try:
+                recorder.close()
+            except Exception as exc:  # a failed recording is reported, never a traceback
+                print(f"fcu: recording failed: {exc}", file=sys.stderr)
+        tap = runtime.protocols.get("recording")
+        if tap is not None and tap.errors:
+            print(f"fcu: {tap.errors} recording errors, last: {tap.last_error}", file=sys.stderr)
     return 0
 
 

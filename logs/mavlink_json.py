@@ -84,6 +84,11 @@ def _field_schema(ctype: str, length: int) -> dict[str, Any]:
     return item
 
 
+def has_message_schema(name: str) -> bool:
+    """True when the dialect defines `name` (the decoder yields UNKNOWN_<id> otherwise)."""
+    return name in _CLASSES_BY_NAME
+
+
 def message_schema(name: str) -> dict[str, Any]:
     """JSON schema for the decoded form of MAVLink message `name` (e.g. "HEARTBEAT")."""
     cls = _CLASSES_BY_NAME.get(name)

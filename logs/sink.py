@@ -21,7 +21,7 @@ from mcap.writer import CompressionType, Writer
 
 from logs import foxglove_schemas as fox
 from logs import frames
-from logs.mavlink_json import FrameDecodeError, FrameDecoder, message_schema
+from logs.mavlink_json import FrameDecodeError, FrameDecoder, has_message_schema, message_schema
 
 # Operation codes (first element of every operation tuple).
 OP_MAVLINK = 0  # (OP, time_us, link, direction, peer, raw)
@@ -115,6 +115,8 @@ class RecordingSink:
         self._home: tuple[float, float, float] | None = None
         self.counts: dict[str, int] = defaultdict(int)
         self.decode_errors = 0
+        self.op_errors = 0
+        self.last_op_error = ""
         self._closed = False
 
     # -- registration -------------------------------------------------------------------
@@ -159,61 +161,67 @@ class RecordingSink:
 
     # -- operations ---------------------------------------------------------------------
     def apply(self, ops: Iterable[tuple]) -> None:
-        """Write a batch of operations, in order."""
+        """Write a batch of operations, in order. One bad operation never stops the recording:
+        it is counted in `op_errors` (reason in `last_op_error`) and the rest is written."""
         for op in ops:
-            code = op[0]
-            if code == OP_MAVLINK:
-                self._mavlink(*op[1:])
-            elif code == OP_TRUTH:
-                self._truth(op[1], op[2])
-            elif code == OP_CONTROLLER:
-                name = op[2]
-                self._write_json(
-                    f"/fcu/{name}",
-                    f"quadsitl.fcu.{name}",
-                    None
-                    if f"/fcu/{name}" in self._json_channels
-                    else _infer_schema(f"quadsitl.fcu.{name}", op[3]),
-                    self._log_ns(op[1]),
-                    op[3],
-                )
-            elif code == OP_EVENT:
-                value = {"kind": op[2], **op[3]}
-                self._write_json(
-                    "/events", "quadsitl.Event", _EVENT_SCHEMA, self._log_ns(op[1]), value
-                )
-            elif code == OP_STATUSTEXT:
-                log_ns = self._log_ns(op[1])
-                msg = fox.log(
-                    fox.time_ns_to_stamp(log_ns), fox.mav_severity_to_log_level(op[2]), op[3], "fcu"
-                )
-                self._write_json("/log", "foxglove.Log", None, log_ns, msg)
-            elif code == OP_GESTURE:
-                self._write_json(
-                    "/gcs/gesture",
-                    "quadsitl.Gesture",
-                    None
-                    if "/gcs/gesture" in self._json_channels
-                    else _infer_schema("quadsitl.Gesture", op[2]),
-                    self._log_ns(op[1]),
-                    op[2],
-                )
-            elif code == OP_IMAGE:
-                log_ns = self._log_ns(op[1])
-                msg = fox.compressed_image(fox.time_ns_to_stamp(log_ns), op[3], op[2], op[4])
-                self._write_json(f"/camera/{op[3]}", "foxglove.CompressedImage", None, log_ns, msg)
-            elif code == OP_HOME:
-                self._home = (float(op[1]), float(op[2]), float(op[3]))
-                self._writer.add_metadata(
-                    "home",
-                    {
-                        "lat_deg": repr(self._home[0]),
-                        "lon_deg": repr(self._home[1]),
-                        "alt_m": repr(self._home[2]),
-                    },
-                )
-            else:
-                raise ValueError(f"unknown recorder operation {code!r}")
+            try:
+                self._apply_one(op)
+            except Exception as exc:
+                self.op_errors += 1
+                self.last_op_error = f"{type(exc).__name__}: {exc}"
+
+    def _apply_one(self, op: tuple) -> None:
+        code = op[0]
+        if code == OP_MAVLINK:
+            self._mavlink(*op[1:])
+        elif code == OP_TRUTH:
+            self._truth(op[1], op[2])
+        elif code == OP_CONTROLLER:
+            name = op[2]
+            self._write_json(
+                f"/fcu/{name}",
+                f"quadsitl.fcu.{name}",
+                None
+                if f"/fcu/{name}" in self._json_channels
+                else _infer_schema(f"quadsitl.fcu.{name}", op[3]),
+                self._log_ns(op[1]),
+                op[3],
+            )
+        elif code == OP_EVENT:
+            value = {"kind": op[2], **op[3]}
+            self._write_json("/events", "quadsitl.Event", _EVENT_SCHEMA, self._log_ns(op[1]), value)
+        elif code == OP_STATUSTEXT:
+            log_ns = self._log_ns(op[1])
+            msg = fox.log(
+                fox.time_ns_to_stamp(log_ns), fox.mav_severity_to_log_level(op[2]), op[3], "fcu"
+            )
+            self._write_json("/log", "foxglove.Log", None, log_ns, msg)
+        elif code == OP_GESTURE:
+            self._write_json(
+                "/gcs/gesture",
+                "quadsitl.Gesture",
+                None
+                if "/gcs/gesture" in self._json_channels
+                else _infer_schema("quadsitl.Gesture", op[2]),
+                self._log_ns(op[1]),
+                op[2],
+            )
+        elif code == OP_IMAGE:
+            log_ns = self._log_ns(op[1])
+            msg = fox.compressed_image(fox.time_ns_to_stamp(log_ns), op[3], op[2], op[4])
+            self._write_json(f"/camera/{op[3]}", "foxglove.CompressedImage", None, log_ns, msg)
+        elif code == OP_HOME:
+            self._home = (float(op[1]), float(op[2]), float(op[3]))
+            self._writer.add_metadata(
+                "home",
+                {
+                    "lat_deg": repr(self._home[0]),
+                    "lon_deg": repr(self._home[1]),
+                    "alt_m": repr(self._home[2]),
+                },
+            )
+        else:
+            raise ValueError(f"unknown recorder operation {code!r}")
 
     def _log_ns(self, time_us: int) -> int:
         return self.start_epoch_ns + time_us * 1000
@@ -225,6 +233,9 @@ class RecordingSink:
         try:
             name, fields = self._decoder.decode(raw)
         except FrameDecodeError:
+            self.decode_errors += 1
+            return
+        if not has_message_schema(name):  # e.g. UNKNOWN_436: an id this dialect lacks
             self.decode_errors += 1
             return
         fields["header"]["link"] = link
@@ -316,6 +327,8 @@ class RecordingSink:
             "messages": dict(self.counts),
             "total_messages": sum(self.counts.values()),
             "decode_errors": self.decode_errors,
+            "op_errors": self.op_errors,
+            "last_op_error": self.last_op_error,
             "bytes": int(size),
             "path": os.fspath(self.path),
         }

@@ -169,3 +169,26 @@ def test_in_folder_names_file_by_start_time_and_never_overwrites(tmp_path):
     assert a.path.name == "2023-11-14T22-13-20Z.mcap"
     assert b.path.name == "2023-11-14T22-13-20Z-1.mcap"
     assert open_recording(a.path).metadata["quadsitl"]["start_epoch_us"] == str(START_EPOCH_US)
+
+
+def test_a_frame_of_an_unknown_message_id_is_kept_raw_and_never_stops_the_recording(tmp_path):
+    """A MAVLink 2 frame whose id this dialect lacks (e.g. a newer CURRENT_MODE) is recorded raw;
+    the decoded channel skips it and everything after it is still written."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+    from logs.reader import open_recording
+    from logs.recorder import FlightRecorder
+
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    good = mavlink2.MAVLink_heartbeat_message(2, 3, 81, 0, 3, 3).pack(mav)
+    # id 60000 is defined nowhere: patch a heartbeat's header so only the id differs
+    unknown = bytearray(good)
+    unknown[7:10] = (60000).to_bytes(3, "little")
+    path = tmp_path / "unknown.mcap"
+    with FlightRecorder(path, start_epoch_us=1_000_000) as rec:
+        rec.mavlink(1000, "udp0", "tx", "127.0.0.1:1", bytes(unknown))
+        rec.mavlink(2000, "udp0", "tx", "127.0.0.1:1", good)
+    r = open_recording(path)
+    raw = [d for _c, _t, d in r.messages(topics=["/mavlink/udp0/tx"])]
+    assert raw == [bytes(unknown), good]
+    assert r.message_counts().get("/mavlink/decoded/HEARTBEAT") == 1

@@ -40,6 +40,40 @@ HIL_LOCKSTEP_FLAG = 1  # HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
 ARMED_MODE_FLAG = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
 
 
+#: Layout of the sim's full ground truth, DEBUG_FLOAT_ARRAY name "TRUTH", array_id 1 (a wire
+#: format: it must equal `sim.hil_messages.TRUTH_GROUPS`, which a test checks). The fcu does not
+#: use it for control — it goes to the recording as /sim/truth (forces, moments, rotor speeds).
+TRUTH_ARRAY_NAME = "TRUTH"
+TRUTH_GROUPS: tuple[tuple[str, int], ...] = (
+    ("pos_ned_m", 3),
+    ("vel_ned_m_s", 3),
+    ("q_wxyz", 4),
+    ("omega_frd_rad_s", 3),
+    ("accel_ned_m_s2", 3),
+    ("motor_omega_rad_s", 4),
+    ("motor_current_a", 4),
+    ("rotor_thrust_n", 4),
+    ("force_frd_n", 3),
+    ("moment_frd_nm", 3),
+    ("battery_voltage_v", 1),
+    ("battery_current_a", 1),
+    ("battery_soc", 1),
+    ("wind_ned_m_s", 3),
+    ("on_ground", 1),
+)
+
+
+def decode_truth_array(data) -> dict[str, object]:
+    """DEBUG_FLOAT_ARRAY "TRUTH" data -> {field: float or tuple} by `TRUTH_GROUPS`."""
+    out: dict[str, object] = {}
+    i = 0
+    for name, size in TRUTH_GROUPS:
+        out[name] = float(data[i]) if size == 1 else tuple(float(v) for v in data[i : i + size])
+        i += size
+    out["on_ground"] = bool(out["on_ground"])
+    return out
+
+
 @dataclass(slots=True)
 class HilCounters:
     sensor_frames: int = 0
@@ -63,6 +97,7 @@ class HilDecoder:
         self._truth: TruthSample | None = None
         self._battery: BatterySample | None = None
         self.esc_rpm: tuple[float, ...] | None = None
+        self.truth_array: tuple[int, object] | None = None  # (time_us, DEBUG_FLOAT_ARRAY.data)
         self.last_time_us = -1
 
     def feed(self, rx: Received) -> SensorFrame | None:
@@ -79,6 +114,8 @@ class HilDecoder:
             self._battery_msg(msg)
         elif kind in ("ESC_TELEMETRY_1_TO_4", "ESC_STATUS"):
             self.esc_rpm = tuple(float(r) for r in msg.rpm)
+        elif kind == "DEBUG_FLOAT_ARRAY" and msg.name == TRUTH_ARRAY_NAME:
+            self.truth_array = (int(msg.time_usec), msg.data)
         else:
             self.counters.other += 1
         return None

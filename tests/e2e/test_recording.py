@@ -1,4 +1,4 @@
-"""Recording as a user meets it: fly the real stack, then read, convert, plot and replay the MCAP."""
+"""Recording as a user meets it: fly the real stack, then read, convert, plot, replay the MCAP."""
 
 from __future__ import annotations
 
@@ -159,3 +159,44 @@ def _child_pid(parent: int, needle: str) -> int:
         if needle in args:
             return int(pid)
     raise AssertionError(f"no child {needle!r} of {parent}: {out}")
+
+
+def test_replay_of_the_recorded_flight_reproduces_the_sequence_and_timing(flight):
+    """`gcs replay` re-sends the vehicle's outgoing traffic with the recorded (sim) timing."""
+    stack, _peer, _seen = flight
+    rec = open_recording(stack.record_path)
+    start_ns = None
+    recorded: list[tuple[float, bytes]] = []
+    for _ch, t_ns, data in rec.messages(topics=["/mavlink/udp0/tx"]):
+        start_ns = t_ns if start_ns is None else start_ns
+        if (t_ns - start_ns) / 1e9 > 4.0:
+            break
+        recorded.append(((t_ns - start_ns) / 1e9, data))
+    listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    listener.bind(("127.0.0.1", 0))
+    listener.settimeout(5.0)
+    port = listener.getsockname()[1]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gcs", "replay", str(stack.record_path), "--link", "udp0",
+         "--out", f"udpout:127.0.0.1:{port}", "--speed", "1", "--end", "4"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    got: list[tuple[float, bytes]] = []
+    t0 = None
+    try:
+        while len(got) < len(recorded):
+            data = listener.recv(65536)
+            now = time.monotonic()
+            t0 = now if t0 is None else t0
+            got.append((now - t0, data))
+    except TimeoutError:
+        pass
+    finally:
+        proc.wait(timeout=30)
+        listener.close()
+    assert proc.returncode == 0, proc.stderr.read()
+    assert [d for _t, d in got] == [d for _t, d in recorded][: len(got)]
+    assert len(got) >= 0.95 * len(recorded)
+    span_recorded = recorded[len(got) - 1][0] - recorded[0][0]
+    span_replayed = got[-1][0] - got[0][0]
+    assert abs(span_replayed - span_recorded) <= 0.05 * span_recorded

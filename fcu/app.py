@@ -21,9 +21,20 @@ from fcu.link.commands import CommandProtocol
 from fcu.link.ftp import FtpServer
 from fcu.link.gcs import GcsEndpoint
 from fcu.link.heartbeat import HeartbeatProtocol
+from fcu.link.hil import decode_truth_array
+from fcu.link.home_position import HomeAnnouncer  # GCS link issue (D3)
+from fcu.link.link_health import LinkHealthReporter  # GCS link issue (D3)
+from fcu.link.manual_control import ManualControlProtocol  # missions issue (C2)
+from fcu.link.mission_commands import MissionCommands  # missions issue (C2)
+from fcu.link.mission_telemetry import MissionTelemetrySource  # missions issue (C2)
+from fcu.link.missions import MissionProtocol  # missions issue (C2)
+from fcu.link.modes_protocol import ModesProtocol  # GCS link issue (D3)
+from fcu.link.motor_test import MotorTest  # GCS link issue (D3)
+from fcu.link.offboard import OffboardProtocol  # missions issue (C2)
 from fcu.link.params import ParamProtocol
+from fcu.link.preflight_commands import PreflightCommands  # GCS link issue (D3)
 from fcu.link.streams import StreamsProtocol
-from fcu.link.telemetry import TelemetrySource
+from fcu.link.timesync import TimesyncProtocol  # GCS link issue (D3)
 from fcu.link.transports import Link, TcpClientLink, TcpServerLink, UdpOutLink
 from fcu.link.vehicle_commands import VehicleCommands
 from fcu.runtime import FcuRuntime
@@ -57,18 +68,34 @@ class RecordingTap:
         self._next_internals_us = 0
         self._truth_origin: tuple[float, float, float] | None = None
         self.errors = 0
+        self.last_error = ""
+
+    def _failed(self, exc: Exception) -> None:
+        self.errors += 1
+        self.last_error = f"{type(exc).__name__}: {exc}"
 
     def frame(self, link: str, direction: str, peer: str, raw: bytes) -> None:
         try:
             self.recorder.mavlink(self._now_us(), link, direction, peer, raw)
-        except Exception:  # the recorder must never take the autopilot down
-            self.errors += 1
+        except Exception as exc:  # the recorder must never take the autopilot down
+            self._failed(exc)
 
-    def cycle(self, frame: SensorFrame, autopilot, esc_rpm) -> None:
+    def cycle(self, frame: SensorFrame, autopilot, esc_rpm, truth_array=None) -> None:
         t = frame.time_us
         truth = frame.truth
         try:
-            if truth is not None:
+            if truth is not None and self._truth_origin is None:
+                self._truth_origin = (truth.lat_deg, truth.lon_deg, truth.alt_amsl_m)
+                self.recorder.set_home(*self._truth_origin)
+            if truth_array is not None:
+                # The sim's full truth (forces, moments, rotor speeds) when it sends it.
+                values = decode_truth_array(truth_array[1])
+                if truth is not None:
+                    values.update(
+                        lat_deg=truth.lat_deg, lon_deg=truth.lon_deg, alt_amsl_m=truth.alt_amsl_m
+                    )
+                self.recorder.truth(truth_array[0], values)
+            elif truth is not None:
                 if self._truth_origin is None:
                     self._truth_origin = (truth.lat_deg, truth.lon_deg, truth.alt_amsl_m)
                     self.recorder.set_home(*self._truth_origin)
@@ -91,8 +118,8 @@ class RecordingTap:
                 self._next_internals_us = t + INTERNALS_PERIOD_US
                 for name, values in _internals_topics(autopilot.internals()).items():
                     self.recorder.controller(t, name, values)
-        except Exception:
-            self.errors += 1
+        except Exception as exc:
+            self._failed(exc)
 
 
 def _plain(value):
@@ -136,18 +163,26 @@ def _make_recorder(cfg: FcuConfig):
     )
 
 
-def build_fcu(cfg: FcuConfig, *, on_ready=None) -> tuple[FcuRuntime, object]:
-    """Build the runtime (and the recorder, or None) for `cfg`."""
+def _load_params(cfg: FcuConfig) -> ParameterStore:
+    """The parameter store from the file (defaults where it is missing or bad)."""
     params = ParameterStore(cfg.params_path)
     for err in params.load_errors:
         print(f"fcu: {err}", file=sys.stderr, flush=True)
+    return params
+
+
+def build_fcu(cfg: FcuConfig, *, on_ready=None) -> tuple[FcuRuntime, object]:
+    """Build the runtime (and the recorder, or None) for `cfg`.
+
+    Links, the sim connection and the recorder are made once; the parameter store, the core and
+    every protocol are made by `assemble`, which the runtime calls again to reboot
+    (MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN): parameters reloaded from the file, a fresh core.
+    """
+    params = _load_params(cfg)
     if cfg.preset:
         from fcu.core.presets import apply_preset
 
         apply_preset(params, cfg.preset)
-    if params.get("SYSID_THISMAV") != cfg.sysid:
-        params.set("SYSID_THISMAV", cfg.sysid, save=False)
-    autopilot = Autopilot(params, frame=cfg.frame)
 
     recorder = _make_recorder(cfg)
     if cfg.foxglove is not None:
@@ -178,45 +213,92 @@ def build_fcu(cfg: FcuConfig, *, on_ready=None) -> tuple[FcuRuntime, object]:
             TcpServerLink("tcp", (cfg.bind_host, cfg.tcp_port), cfg.sysid, 1, tap=frame_tap)
         )
 
-    gcs = GcsEndpoint(links, cfg.sysid)
-    telemetry = TelemetrySource(autopilot, sysid=cfg.sysid)
+    def request_reboot() -> bool:
+        return runtime_ref[0].request_reboot() if runtime_ref else False
+
+    def assemble(params: ParameterStore):
+        """Core + GCS endpoint + protocols over the shared links (at boot and at each reboot)."""
+        if params.get("SYSID_THISMAV") != cfg.sysid:
+            params.set("SYSID_THISMAV", cfg.sysid, save=False)
+        autopilot = Autopilot(params, frame=cfg.frame)
+        gcs = GcsEndpoint(links, cfg.sysid)
+        telemetry = MissionTelemetrySource(autopilot, sysid=cfg.sysid, pid_mask=_pid_mask(params))
+        last_state = {"armed": False, "mode": -1}
+
+        def refresh(frame: SensorFrame) -> None:
+            # Registered before the protocols, so they all see this cycle's data.
+            runtime = runtime_ref[0]
+            telemetry.on_frame(frame, runtime.last_outputs)
+            telemetry.esc_rpm = runtime.decoder.esc_rpm
+            if tap is None:
+                return
+            tap.cycle(frame, autopilot, runtime.decoder.esc_rpm, runtime.decoder.truth_array)
+            runtime.decoder.truth_array = None
+            armed, mode = autopilot.armed, int(autopilot.mode.number)
+            if armed != last_state["armed"]:
+                recorder.event(frame.time_us, "arm" if armed else "disarm", {"mode": mode})
+            if mode != last_state["mode"]:
+                recorder.event(frame.time_us, "mode", {"mode": mode, "name": autopilot.mode.name})
+            last_state.update(armed=armed, mode=mode)
+
+        gcs.on_each_cycle(refresh)
+        on_text = None
+        if recorder is not None:
+
+            def on_text(severity: int, text: str) -> None:
+                recorder.statustext(now_us(), severity, text)
+
+        heartbeat = HeartbeatProtocol(
+            gcs, autopilot, frame_name=f"QUAD/{cfg.frame}", on_text=on_text
+        )
+        streams = StreamsProtocol(gcs, telemetry.builders())
+        commands = CommandProtocol(gcs)
+        vehicle_commands = VehicleCommands(gcs, commands, autopilot, telemetry, streams)
+        params_protocol = ParamProtocol(gcs, params, sim_forward=hil.send)
+        FtpServer(gcs)
+        # --- missions issue (C2): mission/fence/rally protocol, mission commands, offboard, sticks
+        missions = MissionProtocol(gcs, autopilot)
+        MissionCommands(gcs, commands, autopilot)
+        offboard = OffboardProtocol(gcs, autopilot)
+        manual = ManualControlProtocol(gcs, autopilot)
+        # --- end C2
+        # --- GCS link issue (D3): identity, timesync, health counters, ground commands
+        ModesProtocol(gcs, autopilot, vehicle_commands, streams)
+        HomeAnnouncer(gcs, autopilot, telemetry.home_position)
+        TimesyncProtocol(gcs, now_us)
+        LinkHealthReporter(gcs, commands)
+        streams.on_stream_request.append(heartbeat.greet)
+        vehicle_commands.on_autopilot_version.append(heartbeat.resend_banner)
+        motor_test = MotorTest(cfg.frame)
+        PreflightCommands(commands, autopilot, heartbeat.send_text, request_reboot, now_us,
+                          motor_test)  # fmt: skip
+        # --- end D3
+        protocols = {  # kept for tests and counters
+            "heartbeat": heartbeat,
+            "streams": streams,
+            "commands": commands,
+            "params": params_protocol,
+            "telemetry": telemetry,
+            "recording": tap,
+            "missions": missions,  # C2
+            "offboard": offboard,  # C2
+            "manual_control": manual,  # C2
+            "motor_test": motor_test,  # D3
+        }
+        return autopilot, gcs, protocols, [motor_test.apply]
+
+    autopilot, gcs, protocols, filters = assemble(params)
     runtime = FcuRuntime(autopilot, hil, gcs, on_ready=on_ready)
     runtime_ref.append(runtime)
-    last_state = {"armed": False, "mode": -1}
-
-    def refresh(frame: SensorFrame) -> None:
-        # Registered before the protocols, so they all see this cycle's data.
-        telemetry.on_frame(frame, runtime.last_outputs)
-        telemetry.esc_rpm = runtime.decoder.esc_rpm
-        if tap is None:
-            return
-        tap.cycle(frame, autopilot, runtime.decoder.esc_rpm)
-        armed, mode = autopilot.armed, int(autopilot.mode.number)
-        if armed != last_state["armed"]:
-            recorder.event(frame.time_us, "arm" if armed else "disarm", {"mode": mode})
-        if mode != last_state["mode"]:
-            recorder.event(frame.time_us, "mode", {"mode": mode, "name": autopilot.mode.name})
-        last_state.update(armed=armed, mode=mode)
-
-    gcs.on_each_cycle(refresh)
-    on_text = None
-    if recorder is not None:
-
-        def on_text(severity: int, text: str) -> None:
-            recorder.statustext(runtime.sim_time_us, severity, text)
-
-    heartbeat = HeartbeatProtocol(gcs, autopilot, frame_name=f"QUAD/{cfg.frame}", on_text=on_text)
-    streams = StreamsProtocol(gcs, telemetry.builders())
-    commands = CommandProtocol(gcs)
-    VehicleCommands(gcs, commands, autopilot, telemetry, streams)
-    params_protocol = ParamProtocol(gcs, params, sim_forward=hil.send)
-    FtpServer(gcs)
-    runtime.protocols = {  # kept for tests and counters
-        "heartbeat": heartbeat,
-        "streams": streams,
-        "commands": commands,
-        "params": params_protocol,
-        "telemetry": telemetry,
-        "recording": tap,
-    }
+    runtime.install(autopilot, gcs, protocols, filters)
+    runtime.rebooter = lambda: runtime.install(*assemble(_load_params(cfg)))
     return runtime, recorder
+
+
+def _pid_mask(params: ParameterStore):
+    """GCS_PID_MASK reader (0 = no PID_TUNING, ArduCopter's default, while it is undeclared)."""
+
+    def read() -> int:
+        return int(params.get("GCS_PID_MASK")) if "GCS_PID_MASK" in params else 0
+
+    return read

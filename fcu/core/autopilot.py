@@ -22,13 +22,30 @@ from fcu.core.control.position import PositionController
 from fcu.core.control.rate import RateController
 from fcu.core.estimator.estimator import Estimator
 from fcu.core.estimator.geodesy import lla_to_ne_m
-from fcu.core.failsafe import BatteryMonitor, FailsafeAction, FailsafeEvent, GcsFailsafe
+from fcu.core.failsafe import (
+    BatteryMonitor,
+    FailsafeAction,
+    FailsafeEvent,
+    GcsFailsafe,
+    RcFailsafe,
+)
+from fcu.core.fence import (
+    FenceAction,
+    FenceLimits,
+    FenceMonitor,
+    FenceType,
+    FenceZones,
+    zones_from_plan,
+)
 from fcu.core.geometry import Quat, Vec3, quat_from_euler, tilt_rad
 from fcu.core.land_detector import LandDetector
+from fcu.core.mission import MissionItem, MissionResult, MissionType, Plan, PlanStore
 from fcu.core.modes import MODE_CLASSES, CopterMode, FlightMode, ModeContext, Setpoints
+from fcu.core.modes.auto import AutoMode, MissionState
 from fcu.core.modes.guided import GuidedMode, GuidedSubmode
 from fcu.core.modes.rtl import RtlMode, RtlPhase
 from fcu.core.params import ParameterStore
+from fcu.core.rally import rally_points_ned
 from fcu.core.sensors import SensorFrame
 from fcu.core.status import (
     BatteryState,
@@ -44,6 +61,11 @@ DEFAULT_DT_S = 1.0 / 400.0
 MIN_DT_S = 0.0005
 MAX_DT_S = 0.02
 STATUSTEXT_QUEUE = 64
+FENCE_CHECK_PERIOD_US = 40_000  # 25 Hz, as ArduCopter's fence_check
+FENCE_GIVE_UP_DISTANCE_M = 100.0
+REACHED_QUEUE = 64
+HOME_UPDATE_PERIOD_US = 1_000_000  # disarmed home follows the EKF at 1 Hz ...
+HOME_UPDATE_MIN_MOVE_M = 0.5  # ... when the vehicle moved this far (no HOME_POSITION spam)
 
 
 class Autopilot:
@@ -70,12 +92,23 @@ class Autopilot:
         self.land_detector = LandDetector()
         self.battery = BatteryMonitor()
         self.gcs_failsafe = GcsFailsafe()
+        self.rc_failsafe = RcFailsafe()
+        self.plans = PlanStore()
+        self.fence = FenceMonitor()
+        self._fence_zones = FenceZones()
+        self._fence_key: tuple | None = None
+        self._rally_key: tuple | None = None
+        self._next_fence_us = 0
+        self._reached: deque[int] = deque(maxlen=REACHED_QUEUE)
+        self._declination_done = False
         self.armed = False
         self._time_us: int | None = None
         self._steps = 0
         self._statustext: deque[tuple[int, str]] = deque(maxlen=STATUSTEXT_QUEUE)
         self._home: HomePosition | None = None
         self._home_lla_pending: tuple[float, float, float] | None = None
+        self._home_locked = False  # set by DO_SET_HOME (or a mission): arming keeps it
+        self._next_home_update_us = 0
         self._disarm_timer_s = 0.0
         self._imu_seen = self._baro_seen_us = self._mag_seen_us = -(10**12)
         self._pilot = PilotInput()
@@ -146,6 +179,8 @@ class Autopilot:
         if self._home is not None and self._home.pos_ned_m is None and self.estimator.origin:
             self._home = self._make_home(self._home.lat_deg, self._home.lon_deg,
                                          self._home.alt_amsl_m)  # fmt: skip
+        if not self.armed and not self._home_locked and t >= self._next_home_update_us:
+            self._update_home_disarmed(t)
         ctx = self.ctx
         ctx.nav = nav
         ctx.time_us = t
@@ -154,9 +189,19 @@ class Autopilot:
         ctx.tilt_cos = math.cos(tilt_rad(nav.q_wxyz))
         ctx.pilot = self._pilot
         ctx.home_ned_m = self._home.pos_ned_m if self._home is not None else None
+        ctx.origin = self.estimator.origin
+        if ctx.origin is not None:
+            self._on_origin(ctx.origin)
+        if self.armed and not ctx.landed:
+            ctx.auto_armed = True
         self._run_failsafes(t, dt)
+        if t >= self._next_fence_us:
+            self._next_fence_us = t + FENCE_CHECK_PERIOD_US
+            self._check_fence(t)
         sp = self._mode.run(dt)
         self._sp = sp
+        if ctx.events:
+            self._handle_mode_events()
         if ctx.disarm_requested is not None:
             self._do_disarm(ctx.disarm_requested)
             ctx.disarm_requested = None
@@ -198,6 +243,34 @@ class Autopilot:
         self._outputs = MotorOutputs(cmds, self.armed)
         return self._outputs
 
+    def _home_from_ekf(self) -> HomePosition | None:
+        """Home at the current EKF position, or None without a good position estimate."""
+        nav = self.estimator.state
+        if not (nav.origin_set and nav.health.horiz_pos_ok):
+            return None
+        if not all(math.isfinite(v) for v in (nav.lat_deg, nav.lon_deg, nav.alt_amsl_m)):
+            return None
+        return self._make_home(nav.lat_deg, nav.lon_deg, nav.alt_amsl_m)
+
+    def _update_home_disarmed(self, t: int) -> None:
+        """Home follows the vehicle while disarmed and landed (ArduCopter, until arming).
+
+        Set at the first good EKF position, then moved (checked at 1 Hz) when the vehicle is
+        more than HOME_UPDATE_MIN_MOVE_M away from it, so a GCS has HOME_POSITION before arming.
+        """
+        self._next_home_update_us = t + HOME_UPDATE_PERIOD_US
+        if self._home is not None and not self.land_detector.landed:
+            return
+        new = self._home_from_ekf()
+        if new is None:
+            return
+        old = self._home
+        if old is not None and old.pos_ned_m is not None and new.pos_ned_m is not None:
+            if math.dist(old.pos_ned_m, new.pos_ned_m) < HOME_UPDATE_MIN_MOVE_M:
+                return
+        self._home = new
+        self.ctx.home_ned_m = new.pos_ned_m
+
     def _auto_disarm(self, dt: float, landed: bool) -> None:
         """Disarm after DISARM_DELAY s on the ground with throttle down (ArduCopter)."""
         if not self.armed or self.cfg.disarm_delay_s <= 0.0:
@@ -227,6 +300,16 @@ class Autopilot:
         )
         if ev is not None:
             self._handle_failsafe(ev)
+        ev = self.rc_failsafe.update(
+            t, enable=cfg.fs_thr_enable, timeout_s=cfg.rc_override_time_s, armed=self.armed
+        )
+        if ev is not None:
+            self._pilot = PilotInput(throttle=0.5)  # sticks centred, throttle at hover
+            self.ctx.pilot = self._pilot
+            if cfg.fs_thr_enable == 2 and self._mode.number is CopterMode.AUTO:
+                self._text(Severity.CRITICAL, ev.text)
+            else:
+                self._handle_failsafe(ev)
 
     def _handle_failsafe(self, ev: FailsafeEvent) -> None:
         self._text(Severity.CRITICAL, ev.text)
@@ -289,9 +372,14 @@ class Autopilot:
                 return CommandResult.FAILED
         self.armed = True
         nav = self.estimator.state
-        if self._home is None and nav.origin_set and math.isfinite(nav.lat_deg):
-            self._home = self._make_home(nav.lat_deg, nav.lon_deg, nav.alt_amsl_m)
-            self.ctx.home_ned_m = self._home.pos_ned_m
+        if not self._home_locked:  # ArduCopter re-sets home at arming unless DO_SET_HOME locked it
+            home = self._home_from_ekf()
+            if home is None and self._home is None and nav.origin_set:
+                if math.isfinite(nav.lat_deg):  # forced arming without a good position
+                    home = self._make_home(nav.lat_deg, nav.lon_deg, nav.alt_amsl_m)
+            if home is not None:
+                self._home = home
+                self.ctx.home_ned_m = home.pos_ned_m
         self.rate_ctl.reset()
         self.alt_ctl.relax(nav.pos_ned_m[2])
         self.pos_ctl.reset((nav.pos_ned_m[0], nav.pos_ned_m[1]))
@@ -317,6 +405,7 @@ class Autopilot:
             return
         self.armed = False
         self.ctx.armed = False
+        self.ctx.auto_armed = False
         self._disarm_timer_s = 0.0
         self._text(Severity.INFO, f"Disarming motors ({reason})")
         if self.cfg.hover_learn == 2:
@@ -418,6 +507,7 @@ class Autopilot:
             return CommandResult.DENIED
         self._home = self._make_home(float(lat_deg), float(lon_deg), float(alt_amsl_m))
         self.ctx.home_ned_m = self._home.pos_ned_m
+        self._home_locked = True
         return CommandResult.ACCEPTED
 
     def _make_home(self, lat: float, lon: float, alt: float) -> HomePosition:
@@ -429,9 +519,17 @@ class Autopilot:
         return HomePosition(lat, lon, alt, ned)
 
     def set_pilot_input(self, pilot: PilotInput) -> None:
-        """Latest sticks (RC override / MANUAL_CONTROL); bad values are sanitised."""
-        if isinstance(pilot, PilotInput):
-            self._pilot = pilot.sanitised()
+        """Latest sticks (RC override / MANUAL_CONTROL); bad values are sanitised.
+
+        Each call also feeds the RC failsafe (input stopping for RC_OVERRIDE_TIME triggers it).
+        """
+        if not isinstance(pilot, PilotInput):
+            return
+        self._pilot = pilot.sanitised()
+        if self.rc_failsafe.input(self._time_us or 0):
+            self._text(Severity.CRITICAL, "Radio Failsafe Cleared")
+        if self.armed and self._pilot.throttle > 0.0:
+            self.ctx.auto_armed = True  # raising the throttle lets AUTO take off (ArduCopter)
 
     def note_gcs_heartbeat(self, sysid: int, time_us: int) -> None:
         """A HEARTBEAT from a GCS arrived at sim time `time_us` (only SYSID_MYGCS counts)."""
@@ -480,6 +578,279 @@ class Autopilot:
         except (TypeError, ValueError):
             return CommandResult.DENIED
         return CommandResult.ACCEPTED if ok else CommandResult.FAILED
+
+    # --- origin-dependent state: declination, fence zones, rally points --------------------------
+    def _on_origin(self, origin: tuple[float, float, float]) -> None:
+        if not self._declination_done:
+            self._declination_done = True
+            if self.cfg.compass_autodec:
+                try:
+                    from fcu.core.declination import declination_rad
+
+                    dec = declination_rad(*origin)
+                except (ValueError, ImportError, OSError) as exc:
+                    self._text(Severity.WARNING, f"COMPASS_AUTODEC failed: {exc}"[:50])
+                else:
+                    old = self.cfg.estimator.declination_rad
+                    if abs(dec - old) > 1e-4:
+                        self.params.set("COMPASS_DEC", round(dec, 5), save=False)
+                        self.estimator.shift_heading(dec - old)
+        rev_f = self.plans.revision[MissionType.FENCE]
+        if self._fence_key != (rev_f, origin):
+            self._fence_key = (rev_f, origin)
+            self._fence_zones = zones_from_plan(
+                self.plans.get(MissionType.FENCE).items, origin[0], origin[1]
+            )
+        home_d = self._home.pos_ned_m[2] if self._home is not None and self._home.pos_ned_m else 0.0
+        rev_r = self.plans.revision[MissionType.RALLY]
+        if self._rally_key != (rev_r, origin, home_d):
+            self._rally_key = (rev_r, origin, home_d)
+            self.ctx.rally_ned_m = tuple(
+                rally_points_ned(self.plans.get(MissionType.RALLY).items, origin, home_d)
+            )
+
+    def _fence_limits(self) -> FenceLimits:
+        c = self.cfg
+        return FenceLimits(c.fence_enable, c.fence_type, c.fence_action, c.fence_alt_max_m,
+                           c.fence_radius_m)  # fmt: skip
+
+    def _check_fence(self, t: int) -> None:
+        limits = self._fence_limits()
+        nav = self.estimator.state
+        if not limits.enabled or not nav.origin_set:
+            self.fence.update(t, FenceType(0))
+            return
+        home = self._home.pos_ned_m if self._home is not None else None
+        pos = (nav.pos_ned_m[0], nav.pos_ned_m[1])
+        height = self.ctx.height_above_home_m
+        breached = self.fence.check(limits, pos, height, (home[0], home[1]) if home else None,
+                                    self._fence_zones)  # fmt: skip
+        new = self.fence.update(t, breached)
+        if not new or not self.armed:
+            return
+        self._text(Severity.CRITICAL, f"Fence breached: {self.fence.describe(new)}")
+        action = limits.action
+        if action == FenceAction.REPORT_ONLY:
+            return
+        if self.land_detector.landed:
+            self._do_disarm("fence breach while landed")
+            return
+        far = (
+            FenceType.CIRCLE in new and home is not None
+            and math.dist(pos, (home[0], home[1])) > limits.radius_m + FENCE_GIVE_UP_DISTANCE_M
+        )  # fmt: skip
+        if action == FenceAction.BRAKE_OR_LAND and not far:
+            target = CopterMode.BRAKE
+        elif action == FenceAction.LAND or action == FenceAction.SMART_RTL_OR_LAND or far:
+            target = CopterMode.LAND
+        else:
+            target = CopterMode.RTL
+        if target is CopterMode.RTL and (self._home is None or self._home.pos_ned_m is None):
+            target = CopterMode.LAND
+        if self._mode.number is target:
+            return
+        if self._switch_mode(target, announce=False) is not CommandResult.ACCEPTED:
+            self._switch_mode(CopterMode.LAND, announce=False)
+
+    def _handle_mode_events(self) -> None:
+        events = self.ctx.events
+        self.ctx.events = []
+        for ev in events:
+            kind = ev[0]
+            if kind == "text":
+                self._text(Severity(ev[1]), ev[2])
+            elif kind == "reached":
+                self._reached.append(int(ev[1]))
+            elif kind == "home_here":
+                n = self.estimator.state
+                if n.origin_set:
+                    self.set_home(n.lat_deg, n.lon_deg, n.alt_amsl_m)
+            elif kind == "home" and self.set_home(*ev[1:4]) is not CommandResult.ACCEPTED:
+                self._text(Severity.WARNING, "Auto: DO_SET_HOME refused")
+
+    # --- missions (MISSION_* protocol and mission commands) --------------------------------------
+    def _auto(self) -> AutoMode:
+        return self._get_mode(CopterMode.AUTO)  # type: ignore[return-value]
+
+    def plan(self, mission_type: MissionType) -> Plan:
+        """The stored mission, fence or rally plan."""
+        return self.plans.get(mission_type)
+
+    def replace_plan(self, mission_type: MissionType, items) -> MissionResult:
+        """Store an uploaded plan (MISSION: items seq 1..N, home excluded); validates it all."""
+        try:
+            mission_type = MissionType(mission_type)
+            items = tuple(items)
+        except (TypeError, ValueError):
+            return MissionResult.ERROR
+        if not all(isinstance(i, MissionItem) for i in items):
+            return MissionResult.ERROR
+        result = self.plans.replace(mission_type, items)
+        if result is MissionResult.ACCEPTED:
+            if mission_type is MissionType.MISSION:
+                self._auto().load(self.plans.get(mission_type).items)
+            self._fence_key = self._rally_key = None
+            if self.estimator.origin is not None:
+                self._on_origin(self.estimator.origin)
+        return result
+
+    def start_mission(self) -> CommandResult:
+        """MAV_CMD_MISSION_START: switch to AUTO (if needed) and let it take off."""
+        auto = self._auto()
+        if not auto.items:
+            self._text(Severity.WARNING, "Mission start failed: no mission")
+            return CommandResult.FAILED
+        if self.armed:
+            self.ctx.auto_armed = True
+        if self._mode.number is not CopterMode.AUTO:
+            result = self._switch_mode(CopterMode.AUTO)
+            if result is not CommandResult.ACCEPTED:
+                return result
+        elif auto.state in (MissionState.COMPLETE, MissionState.NOT_STARTED):
+            auto.restart()
+            auto.exit()
+            auto.init()
+        return CommandResult.ACCEPTED
+
+    def set_mission_current(self, seq: int) -> CommandResult:
+        """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT (seq 1..N; 0 is taken as 1)."""
+        if isinstance(seq, bool) or not isinstance(seq, int):
+            return CommandResult.DENIED
+        auto = self._auto()
+        if seq == 0 and auto.items:
+            seq = 1
+        return CommandResult.ACCEPTED if auto.set_current(seq) else CommandResult.DENIED
+
+    def pause_continue(self, resume: bool) -> CommandResult:
+        """MAV_CMD_DO_PAUSE_CONTINUE in AUTO and GUIDED."""
+        mode = self._mode
+        ok = mode.resume() if resume else mode.pause()
+        return CommandResult.ACCEPTED if ok else CommandResult.FAILED
+
+    def change_speed(self, kind: int, speed_m_s: float) -> CommandResult:
+        """MAV_CMD_DO_CHANGE_SPEED: kind 0/1 horizontal, 2 climb, 3 descent; m/s."""
+        if not isinstance(speed_m_s, int | float) or not math.isfinite(speed_m_s):
+            return CommandResult.DENIED
+        if kind not in (0, 1, 2, 3):
+            return CommandResult.DENIED
+        ok = self._mode.set_speed(kind, float(speed_m_s))
+        return CommandResult.ACCEPTED if ok else CommandResult.FAILED
+
+    def condition_yaw(self, angle_deg: float, rate_deg_s: float, direction: int,
+                      relative: bool) -> CommandResult:  # fmt: skip
+        """MAV_CMD_CONDITION_YAW in AUTO / GUIDED."""
+        vals = (angle_deg, rate_deg_s)
+        if not all(isinstance(v, int | float) and math.isfinite(v) for v in vals):
+            return CommandResult.DENIED
+        if not (0.0 <= angle_deg <= 360.0) or rate_deg_s < 0.0 or rate_deg_s > 360.0:
+            return CommandResult.DENIED
+        heading = self.estimator.state.euler_rad[2]
+        a = math.radians(angle_deg)
+        target = heading + (-a if direction < 0 else a) if relative else a
+        ok = self._mode.set_yaw_target(target, math.radians(rate_deg_s))
+        return CommandResult.ACCEPTED if ok else CommandResult.FAILED
+
+    def reposition(self, lat_deg: float, lon_deg: float, alt_m: float, *, relative_alt: bool,
+                   change_mode: bool, speed_m_s: float | None = None) -> CommandResult:  # fmt: skip
+        """MAV_CMD_DO_REPOSITION: GUIDED go-to (switching to GUIDED when `change_mode`)."""
+        vals = (lat_deg, lon_deg, alt_m)
+        if not all(isinstance(v, int | float) and math.isfinite(v) for v in vals):
+            return CommandResult.DENIED
+        if not (-90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0) or (
+            lat_deg == 0.0 and lon_deg == 0.0
+        ):
+            return CommandResult.DENIED
+        if not isinstance(self._mode, GuidedMode) and not change_mode:
+            return CommandResult.DENIED
+        if not self.armed or self.land_detector.landed:
+            return CommandResult.FAILED
+        target = self.ctx.location_to_ned(lat_deg, lon_deg, alt_m, relative_alt)
+        if target is None:
+            return CommandResult.FAILED
+        if not isinstance(self._mode, GuidedMode):
+            result = self._switch_mode(CopterMode.GUIDED)
+            if result is not CommandResult.ACCEPTED:
+                return result
+        g = self._guided()
+        assert g is not None
+        if speed_m_s is not None and speed_m_s > 0.0:
+            g.set_speed(1, speed_m_s)
+        return CommandResult.ACCEPTED if g.set_position_target(target) else CommandResult.FAILED
+
+    def drain_mission_reached(self) -> list[int]:
+        """Seqs of mission commands completed since the last call (MISSION_ITEM_REACHED)."""
+        out = list(self._reached)
+        self._reached.clear()
+        return out
+
+    @property
+    def mission_progress(self) -> tuple[int, int, MissionState, bool]:
+        """(current seq, mission item count incl. home, MISSION_STATE, in AUTO)."""
+        auto = self._auto()
+        return (auto.current_seq, len(auto.items) + 1, auto.state,
+                self._mode.number is CopterMode.AUTO)  # fmt: skip
+
+    # --- guided targets from SET_POSITION_TARGET_* / SET_ATTITUDE_TARGET -------------------------
+    def set_guided_target(
+        self, *, pos_ned_m: Vec3 | None = None, vel_ned_m_s: Vec3 | None = None,
+        accel_ned_m_s2: Vec3 | None = None, yaw_rad: float | None = None,
+        yaw_rate_rad_s: float | None = None,
+    ) -> CommandResult:  # fmt: skip
+        """GUIDED target from any valid MAVLink combination (as ArduCopter's handler)."""
+        g = self._guided()
+        if g is None:
+            return CommandResult.DENIED
+        try:
+            if pos_ned_m is not None and vel_ned_m_s is not None:
+                ok = g.set_posvel_target(pos_ned_m, vel_ned_m_s, accel_ned_m_s2 or (0.0, 0.0, 0.0),
+                                         yaw_rad, yaw_rate_rad_s)  # fmt: skip
+            elif vel_ned_m_s is not None:
+                ok = g.set_velocity_target(vel_ned_m_s, yaw_rate_rad_s, yaw_rad=yaw_rad,
+                                           accel_ned_m_s2=accel_ned_m_s2)  # fmt: skip
+            elif pos_ned_m is not None and accel_ned_m_s2 is None:
+                ok = g.set_position_target(pos_ned_m, yaw_rad, yaw_rate_rad_s)
+            elif accel_ned_m_s2 is not None and pos_ned_m is None:
+                ok = g.set_accel_target(accel_ned_m_s2, yaw_rad, yaw_rate_rad_s)
+            else:
+                return CommandResult.DENIED
+        except (TypeError, ValueError):
+            return CommandResult.DENIED
+        return CommandResult.ACCEPTED if ok else CommandResult.FAILED
+
+    def set_guided_attitude_target(
+        self, q_wxyz: Quat | None, thrust: float, *, body_rates_frd_rad_s: Vec3 | None = None,
+        yaw_rate_rad_s: float = 0.0,
+    ) -> CommandResult:  # fmt: skip
+        """SET_ATTITUDE_TARGET: thrust is a climb-rate demand unless GUID_OPTIONS bit 3 is set."""
+        g = self._guided()
+        if g is None:
+            return CommandResult.DENIED
+        try:
+            ok = g.set_attitude_target(
+                q_wxyz, thrust, yaw_rate_rad_s, body_rates_frd_rad_s=body_rates_frd_rad_s,
+                thrust_is_climb_rate=not self.cfg.guid_options & 8,
+            )  # fmt: skip
+        except (TypeError, ValueError):
+            return CommandResult.DENIED
+        return CommandResult.ACCEPTED if ok else CommandResult.FAILED
+
+    def target_report(self) -> tuple[str, Vec3 | None, Vec3 | None, float | None]:
+        """(kind, pos NED, vel NED, yaw) of the GUIDED target or AUTO leg, for telemetry."""
+        mode = self._mode
+        if isinstance(mode, GuidedMode):
+            return mode.target_report
+        if isinstance(mode, AutoMode) and mode.destination_ned_m is not None:
+            return "position", mode.destination_ned_m, None, None
+        return "none", None, None, None
+
+    @property
+    def fence_present(self) -> bool:
+        """A fence is configured (FENCE_TYPE bits or a fence plan)."""
+        return bool(self.cfg.fence_type & 15)
+
+    @property
+    def fence_enabled(self) -> bool:
+        return self.cfg.fence_enable
 
     # --- reporting -------------------------------------------------------------------------------
     @property

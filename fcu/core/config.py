@@ -80,6 +80,16 @@ class FcuConfig:
     fence_alt_max_m: float
     fence_radius_m: float
     fence_margin_m: float
+    compass_autodec: bool
+    auto_options: int
+    wp_yaw_behavior: int
+    guid_options: int
+    rally_limit_km: float
+    rally_incl_home: bool
+    rc_override_time_s: float
+    fs_thr_enable: int
+    mis_restart: bool
+    yaw_slew_rad_s: float
 
     @classmethod
     def from_params(cls, p: ParameterStore, frame: str | None = None) -> FcuConfig:
@@ -216,4 +226,14 @@ class FcuConfig:
             fence_alt_max_m=g("FENCE_ALT_MAX"),
             fence_radius_m=g("FENCE_RADIUS"),
             fence_margin_m=g("FENCE_MARGIN"),
+            compass_autodec=bool(g("COMPASS_AUTODEC")),
+            auto_options=int(g("AUTO_OPTIONS")),
+            wp_yaw_behavior=int(g("WP_YAW_BEHAVIOR")),
+            guid_options=int(g("GUID_OPTIONS")),
+            rally_limit_km=g("RALLY_LIMIT_KM"),
+            rally_incl_home=bool(g("RALLY_INCL_HOME")),
+            rc_override_time_s=g("RC_OVERRIDE_TIME"),
+            fs_thr_enable=int(g("FS_THR_ENABLE")),
+            mis_restart=bool(g("MIS_RESTART")),
+            yaw_slew_rad_s=g("ATC_SLEW_YAW") * CDEG,
         )

@@ -137,3 +137,51 @@ class GcsFailsafe:
             self.active = True
             return FailsafeEvent("gcs", "GCS Failsafe", gcs_action(enable))
         return None
+
+
+def rc_action(value: int) -> FailsafeAction:
+    """FS_THR_ENABLE: 1 RTL, 2 RTL (AUTO continues), 3 land, 4 SmartRTL->RTL, 5 SmartRTL->land,
+    6 DO_LAND_START->RTL; 0 disabled."""
+    return {
+        1: FailsafeAction.RTL,
+        2: FailsafeAction.RTL,
+        3: FailsafeAction.LAND,
+        4: FailsafeAction.RTL,
+        5: FailsafeAction.LAND,
+        6: FailsafeAction.RTL,
+    }.get(value, FailsafeAction.NONE)
+
+
+class RcFailsafe:
+    """Pilot input loss: RC_CHANNELS_OVERRIDE / MANUAL_CONTROL stopped for RC_OVERRIDE_TIME.
+
+    Only armed, and only once a stream was seen (a vehicle flown from a GCS alone never had
+    sticks). Cleared when input resumes.
+    """
+
+    __slots__ = ("active", "last_input_us")
+
+    def __init__(self) -> None:
+        self.last_input_us: int | None = None
+        self.active = False
+
+    def input(self, time_us: int) -> bool:
+        """Record pilot input; returns True if this clears an active failsafe."""
+        self.last_input_us = time_us
+        if self.active:
+            self.active = False
+            return True
+        return False
+
+    def update(
+        self, time_us: int, *, enable: int, timeout_s: float, armed: bool
+    ) -> FailsafeEvent | None:
+        """Returns an event when the failsafe triggers."""
+        if self.last_input_us is None or self.active or timeout_s <= 0.0:
+            return None
+        if (time_us - self.last_input_us) * 1e-6 <= timeout_s:
+            return None
+        self.active = True
+        if not armed or enable <= 0:
+            return FailsafeEvent("rc", "Radio Failsafe", FailsafeAction.NONE)
+        return FailsafeEvent("rc", "Radio Failsafe", rc_action(enable))

@@ -162,11 +162,22 @@ PARAM_DEFS: tuple[ParamDef, ...] = (
     ParamDef("MOT_YAW_HEADROOM", I16, 200, 0, 500, "PWM", "output reserved for yaw"),
     # --- fence ----------------------------------------------------------------------------------
     ParamDef("FENCE_ENABLE", I8, 0, 0, 1, "", "geofence enable"),
-    ParamDef("FENCE_TYPE", I8, 3, 0, 15, "", "fence types: 1 max altitude, 2 circle"),
-    ParamDef("FENCE_ACTION", I8, 1, 0, 5, "", "breach action: 0 report, 1 RTL or land, 2 land"),
+    ParamDef("FENCE_TYPE", I8, 7, 0, 15, "", "fence types: 1 max alt, 2 circle, 4 polygon"),
+    ParamDef("FENCE_ACTION", I8, 1, 0, 5, "", "breach: 0 report, 1 RTL/land, 2 land, 4 brake"),
     ParamDef("FENCE_ALT_MAX", F, 100.0, 10.0, 1000.0, "m", "fence maximum altitude above home"),
     ParamDef("FENCE_RADIUS", F, 300.0, 30.0, 10000.0, "m", "circular fence radius around home"),
     ParamDef("FENCE_MARGIN", F, 2.0, 1.0, 10.0, "m", "distance inside the fence to stay"),
+    # --- missions, guided, rally, RC (missions issue; appended, never reorder) --------------------
+    ParamDef("COMPASS_AUTODEC", I8, 1, 0, 1, "", "set COMPASS_DEC from WMM at the EKF origin"),
+    ParamDef("AUTO_OPTIONS", I32, 0, 0, 7, "", "AUTO: 1 allow arming, 2 takeoff w/o throttle"),
+    ParamDef("WP_YAW_BEHAVIOR", I8, 2, 0, 3, "", "AUTO yaw: 0 keep, 1 face wp, 2 not in RTL"),
+    ParamDef("GUID_OPTIONS", I32, 0, 0, 255, "", "GUIDED: 8 = attitude target thrust is thrust"),
+    ParamDef("RALLY_LIMIT_KM", F, 0.3, 0.0, 100.0, "km", "farthest rally point RTL uses"),
+    ParamDef("RALLY_INCL_HOME", I8, 1, 0, 1, "", "RTL may pick home when it is closer"),
+    ParamDef("RC_OVERRIDE_TIME", F, 3.0, -1.0, 120.0, "s", "RC override/MANUAL_CONTROL timeout"),
+    ParamDef("FS_THR_ENABLE", I8, 1, 0, 6, "", "RC failsafe: 0 off, 1 RTL, 3 land, 5 land"),
+    ParamDef("MIS_RESTART", I8, 0, 0, 1, "", "AUTO: 0 resume mission, 1 restart from start"),
+    ParamDef("ATC_SLEW_YAW", F, 6000.0, 500.0, 18000.0, "cdeg/s", "AUTO/GUIDED yaw slew rate"),
 )
 
 PARAM_INDEX: dict[str, int] = {d.name: i for i, d in enumerate(PARAM_DEFS)}

@@ -5,8 +5,18 @@ sim is away, with system_status CRITICAL), filled as ArduCopter fills it: type Q
 autopilot ARDUPILOTMEGA, custom_mode = the ArduCopter mode number, base_mode =
 CUSTOM_MODE_ENABLED | STABILIZE_ENABLED | MANUAL_INPUT_ENABLED, plus GUIDED_ENABLED in the modes
 that run the horizontal position controller and SAFETY_ARMED when armed.
+A mode or arming change is visible in the very next heartbeat: an extra HEARTBEAT goes out on
+the first cycle after the change, as ArduCopter sends one from its mode-change and arming paths.
 In: heartbeats from ground stations are reported to the core (GCS failsafe counts only
 SYSID_MYGCS, which the core decides).
+
+Status texts, as ArduCopter sends them: the banner (firmware version, frame) at boot and again
+when a GCS asks for AUTOPILOT_VERSION, or first heartbeats or requests streams (the "GCS
+connected" banner; once per GCS for those, which MAVProxy repeats every few seconds, and at most
+once per `BANNER_MIN_PERIOD_US` of sim time), and the pre-arm failure reasons ("PreArm: ...",
+severity CRITICAL) every `PREARM_DISPLAY_PERIOD_US` (30 s, ArduPilot's PREARM_DISPLAY_PERIOD)
+while disarmed and failing, checked once a second of sim time from
+`Autopilot.prearm_failures()` (first shown 30 s after boot, at once after a disarm).
 """
 
 from __future__ import annotations
@@ -22,6 +32,9 @@ from fcu.link.gcs import GcsEndpoint, Request
 FIRMWARE_VERSION = (4, 5, 7)
 FIRMWARE_BANNER = "ArduCopter V{}.{}.{} (quadsitl)".format(*FIRMWARE_VERSION)
 HEARTBEAT_PERIOD_US = 1_000_000
+PREARM_CHECK_PERIOD_US = 1_000_000
+PREARM_DISPLAY_PERIOD_US = 30_000_000
+BANNER_MIN_PERIOD_US = 2_000_000
 
 # ArduCopter modes whose base_mode carries GUIDED_ENABLED (GCS_MAVLINK_Copter::base_mode)
 # AUTO, GUIDED, LOITER, RTL, POSHOLD, BRAKE, SMART_RTL
@@ -85,7 +98,13 @@ class HeartbeatProtocol:
         self._next_us = 0
         self._next_wall_s = 0.0
         self._banner_sent = False
+        self._banner_time_us: int | None = None
+        self._greeted: set[tuple[int, tuple[str, int], int]] = set()
         self._sim_connected = False
+        self._last_state: tuple[int, bool] | None = None
+        self._next_prearm_check_us = 0
+        self._last_prearm_display_us: int | None = None
+        self.extra_heartbeats = 0
         self.last_time_us = 0
         gcs.on("HEARTBEAT", self._on_heartbeat)
         gcs.on_each_cycle(self._on_cycle)
@@ -98,6 +117,28 @@ class HeartbeatProtocol:
             (_F.MAV_SEVERITY_INFO, f"Frame: {self.frame_name}"),
         ]
 
+    def send_banner(self) -> None:
+        """The boot banner to every link."""
+        self._banner_sent = True
+        self._banner_time_us = self.last_time_us
+        for severity, text in self.banner():
+            self.send_text(severity, text)
+
+    def greet(self, req: Request) -> None:
+        """Banner for a GCS's first stream request (MAVProxy repeats them every few seconds)."""
+        key = (id(req.link), req.peer, req.src_system)
+        if key in self._greeted:
+            return
+        self._greeted.add(key)
+        self.send_banner()  # once per GCS: not subject to the rate limit
+
+    def resend_banner(self, _req: Request | None = None) -> None:
+        """Banner again for a GCS that just connected (rate-limited in sim time)."""
+        t = self._banner_time_us
+        if t is not None and self.last_time_us - t < BANNER_MIN_PERIOD_US:
+            return
+        self.send_banner()
+
     def send_text(self, severity: int, text: str) -> None:
         for msg in statustext_messages(severity, text):
             self.gcs.broadcast(msg)
@@ -108,23 +149,52 @@ class HeartbeatProtocol:
         msg = req.msg
         if msg.type == _F.MAV_TYPE_GCS:
             self.autopilot.note_gcs_heartbeat(req.src_system, self.last_time_us)
+            if self._banner_sent:
+                self.greet(req)  # a new GCS on a link: it gets the banner (MAVProxy never asks)
 
     def _send_heartbeat(self, critical: bool = False) -> None:
-        st = self.autopilot.status
-        system_status = _F.MAV_STATE_CRITICAL if critical else st.system_status
-        self.gcs.broadcast(heartbeat_message(int(st.mode), bool(st.armed), system_status))
+        ap = self.autopilot
+        mode, armed = int(ap.mode.number), bool(ap.armed)
+        system_status = _F.MAV_STATE_CRITICAL if critical else ap.status.system_status
+        self._last_state = (mode, armed)
+        self.gcs.broadcast(heartbeat_message(mode, armed, system_status))
+
+    def _report_prearm(self, t: int) -> None:
+        if t < self._next_prearm_check_us:
+            return
+        self._next_prearm_check_us = t + PREARM_CHECK_PERIOD_US
+        if self.autopilot.armed:
+            self._last_prearm_display_us = None  # next disarmed failure is shown at once
+            return
+        last = self._last_prearm_display_us
+        if last is not None and t - last < PREARM_DISPLAY_PERIOD_US:
+            return
+        failures = self.autopilot.prearm_failures()
+        if not failures:
+            return
+        self._last_prearm_display_us = t
+        for text in failures:
+            self.send_text(_F.MAV_SEVERITY_CRITICAL, text)
 
     def _on_cycle(self, frame: SensorFrame) -> None:
         self.last_time_us = frame.time_us
         if not self._banner_sent:
-            self._banner_sent = True
-            for severity, text in self.banner():
-                self.send_text(severity, text)
+            self.send_banner()
+            # ArduPilot shows the first pre-arm reasons one display period after boot.
+            self._last_prearm_display_us = frame.time_us
         for severity, text in self.autopilot.drain_statustext():
             self.send_text(severity, text)
-        if frame.time_us >= self._next_us:
+        ap = self.autopilot
+        changed = self._last_state is not None and self._last_state != (
+            int(ap.mode.number),
+            bool(ap.armed),
+        )
+        if changed or frame.time_us >= self._next_us:
+            if changed:
+                self.extra_heartbeats += 1
             self._next_us = frame.time_us + HEARTBEAT_PERIOD_US
             self._send_heartbeat()
+        self._report_prearm(frame.time_us)
 
     def _on_idle(self, wall_s: float) -> None:
         if wall_s >= self._next_wall_s:

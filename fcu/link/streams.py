@@ -32,6 +32,7 @@ STREAM_GROUPS: dict[int, tuple[str, ...]] = {
         "FENCE_STATUS",
         "POSITION_TARGET_GLOBAL_INT",
         "EXTENDED_SYS_STATE",
+        "CURRENT_MODE",
     ),
     _D.MAV_DATA_STREAM_POSITION: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),
     _D.MAV_DATA_STREAM_RC_CHANNELS: ("SERVO_OUTPUT_RAW", "RC_CHANNELS"),
@@ -60,7 +61,26 @@ DEFAULT_GROUP_RATES_HZ: dict[int, float] = {
 }
 
 MAX_RATE_HZ = 400.0  # one per control cycle at most
-Builder = Callable[[], "mavlink2.MAVLink_message | None"]
+#: A builder returns one message, several (PID_TUNING: one per axis) or None (nothing to send).
+Builder = Callable[[], "mavlink2.MAVLink_message | list[mavlink2.MAVLink_message] | None"]
+FALLBACK_INTERVAL_US = 1_000_000  # "default rate" of a message that is in no group
+
+
+def default_interval_us(name: str) -> int:
+    """The interval a message gets by default (its group's rate), for SET_MESSAGE_INTERVAL 0."""
+    for group, names in STREAM_GROUPS.items():
+        if name in names:
+            return int(round(1e6 / DEFAULT_GROUP_RATES_HZ[group]))
+    return FALLBACK_INTERVAL_US
+
+
+def as_messages(built) -> list[mavlink2.MAVLink_message]:
+    """A builder's result as a list (None -> empty)."""
+    if built is None:
+        return []
+    if isinstance(built, list | tuple):
+        return list(built)
+    return [built]
 
 
 class LinkStreams:
@@ -87,8 +107,10 @@ class LinkStreams:
             self._due_us.pop(name, None)
             return
         rate_hz = min(rate_hz, MAX_RATE_HZ)
-        self.interval_us[name] = int(round(1e6 / rate_hz))
-        self._due_us.setdefault(name, 0)
+        interval = int(round(1e6 / rate_hz))
+        if self.interval_us.get(name) != interval:
+            self._due_us[name] = 0  # a new rate starts now, not at the old rate's next slot
+        self.interval_us[name] = interval
 
     def set_interval_us(self, name: str, interval_us: int) -> None:
         """MAV_CMD_SET_MESSAGE_INTERVAL semantics: -1 off, 0 default (here: leave), >0 period."""
@@ -116,6 +138,8 @@ class StreamsProtocol:
         self.gcs = gcs
         self.builders = builders
         self.per_link: dict[int, LinkStreams] = {id(link): LinkStreams() for link in gcs.links}
+        #: Called with the Request after every REQUEST_DATA_STREAM (the banner is re-sent then).
+        self.on_stream_request: list[Callable[[Request], None]] = []
         gcs.on("REQUEST_DATA_STREAM", self._on_request_data_stream)
         gcs.on_each_cycle(self._on_cycle)
 
@@ -126,15 +150,16 @@ class StreamsProtocol:
         m = req.msg
         rate = float(m.req_message_rate) if m.start_stop else 0.0
         self.streams_of(req.link).set_group(int(m.req_stream_id), rate)
+        for hook in self.on_stream_request:
+            hook(req)
 
     def _on_cycle(self, frame: SensorFrame) -> None:
         t = frame.time_us
-        cache: dict[str, mavlink2.MAVLink_message | None] = {}
+        cache: dict[str, list[mavlink2.MAVLink_message]] = {}
         for link in self.gcs.links:
             for name in self.per_link[id(link)].due(t):
                 if name not in cache:
                     builder = self.builders.get(name)
-                    cache[name] = builder() if builder is not None else None
-                msg = cache[name]
-                if msg is not None:
+                    cache[name] = as_messages(builder() if builder is not None else None)
+                for msg in cache[name]:
                     link.send(msg)

@@ -6,6 +6,11 @@
 autopilot), a vibration estimate, the motor commands and the sim's ESC telemetry.
 `builders()` maps message names to zero-argument functions for the stream scheduler and for
 MAV_CMD_REQUEST_MESSAGE. Wire units are produced here: degE7, mm, cm/s, cdeg, mG, mrad/s, hPa.
+
+PID_TUNING follows ArduCopter: one message per axis selected by GCS_PID_MASK (1 roll, 2 pitch,
+4 yaw, 8 vertical acceleration), rate axes in rad/s, the accel axis in m/s² (up positive),
+terms in normalised controller output. WIND reports zero: like ArduCopter without EK3 drag
+fusion, this fcu does not estimate wind (the sim's truth wind is deliberately not used).
 """
 
 from __future__ import annotations
@@ -85,6 +90,14 @@ def _f(value: float) -> float:
     return float(value) if math.isfinite(value) else 0.0
 
 
+def _pid_message(axis: int, pid, sign: float) -> mavlink2.MAVLink_message:
+    """One PID_TUNING from a controller's PidStatus (`sign` flips NED-down axes to up)."""
+    return _M.MAVLink_pid_tuning_message(
+        axis, _f(sign * pid.target), _f(sign * pid.actual), _f(pid.ff), _f(pid.p), _f(pid.i),
+        _f(pid.d), 0.0, 1.0,
+    )  # fmt: skip
+
+
 class VibrationEstimate:
     """ArduPilot-style vibration: RMS of the accelerometer's high-passed signal (m/s²).
 
@@ -121,9 +134,11 @@ class VibrationEstimate:
 class TelemetrySource:
     """Everything the telemetry messages are built from; refreshed once per control cycle."""
 
-    def __init__(self, autopilot, *, sysid: int) -> None:
+    def __init__(self, autopilot, *, sysid: int, pid_mask: Callable[[], int] | None = None) -> None:
         self.autopilot = autopilot
         self.sysid = sysid
+        #: GCS_PID_MASK source (ArduCopter default 0 = no PID_TUNING); read when due.
+        self.pid_mask = pid_mask or (lambda: 0)
         self.time_us = 0
         self.imu: ImuSample | None = None
         self.baro: BaroSample | None = None
@@ -423,6 +438,34 @@ class TelemetrySource:
         return _M.MAVLink_esc_telemetry_1_to_4_message([0] * 4, [0] * 4, [0] * 4, [0] * 4, rpm,
                                                         [0] * 4)  # fmt: skip
 
+    def pid_tuning(self) -> list[mavlink2.MAVLink_message] | None:
+        """PID_TUNING per GCS_PID_MASK axis, from the controllers' last update."""
+        try:
+            mask = int(self.pid_mask())
+        except (TypeError, ValueError):
+            return None
+        if mask <= 0:
+            return None
+        internals = self.autopilot.internals()
+        out = []
+        rate = internals.get("rate")
+        if rate is not None:
+            for bit, axis, pid in (
+                (1, _M.PID_TUNING_ROLL, rate.roll),
+                (2, _M.PID_TUNING_PITCH, rate.pitch),
+                (4, _M.PID_TUNING_YAW, rate.yaw),
+            ):
+                if mask & bit:
+                    out.append(_pid_message(axis, pid, 1.0))
+        alt = internals.get("altitude")
+        if mask & 8 and alt is not None:
+            out.append(_pid_message(_M.PID_TUNING_ACCZ, alt.accel, -1.0))  # NED down -> up
+        return out or None
+
+    def wind(self):
+        # No wind estimate (ArduCopter without EK3_DRAG fusion also reports zero).
+        return _M.MAVLink_wind_message(0.0, 0.0, 0.0)
+
     def autopilot_version(self):
         uid = 0x5153_0000_0000_0000 | (self.sysid & 0xFFFF)  # "QS" + sysid: stable, non-zero
         return _M.MAVLink_autopilot_version_message(
@@ -457,4 +500,6 @@ class TelemetrySource:
             "NAV_CONTROLLER_OUTPUT": self.nav_controller_output,
             "ESC_TELEMETRY_1_TO_4": self.esc_telemetry,
             "AUTOPILOT_VERSION": self.autopilot_version,
+            "PID_TUNING": self.pid_tuning,
+            "WIND": self.wind,
         }

@@ -16,7 +16,15 @@ from fcu.core.estimator.attitude import AttitudeFilter
 from fcu.core.estimator.geodesy import lla_to_ne_m, ne_m_to_lla, pressure_to_altitude_m
 from fcu.core.estimator.navstate import NavHealth, NavState
 from fcu.core.estimator.position import PositionFilter
-from fcu.core.geometry import GRAVITY_M_S2, Vec3, quat_normalize, quat_rotate, quat_to_euler
+from fcu.core.geometry import (
+    GRAVITY_M_S2,
+    Vec3,
+    quat_from_euler,
+    quat_multiply,
+    quat_normalize,
+    quat_rotate,
+    quat_to_euler,
+)
 from fcu.core.sensors import SensorFrame
 
 _NAN = float("nan")
@@ -92,6 +100,13 @@ class Estimator:
         a.kp_rp, a.kp_yaw, a.ki = config.ahrs_rp_p, config.ahrs_yaw_p, config.ahrs_gyro_bias_i
         a.declination_rad = config.declination_rad
         self.position.set_noise(config.accel_noise_m_s2, config.accel_bias_noise_m_s3)
+
+    def shift_heading(self, delta_rad: float) -> None:
+        """Rotate the attitude estimate about world down by `delta_rad` (declination changed:
+        the heading jumps at once instead of converging at AHRS_YAW_P)."""
+        a = self.attitude
+        if a.initialised and math.isfinite(delta_rad):
+            a.q_wxyz = quat_normalize(quat_multiply(quat_from_euler(0.0, 0.0, delta_rad), a.q_wxyz))
 
     def _empty_state(self, time_us: int) -> NavState:
         return NavState(

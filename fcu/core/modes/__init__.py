@@ -1,6 +1,7 @@
 """Flight modes, one file each (ArduCopter mode_*.cpp), wire numbers in `CopterMode`."""
 
 from fcu.core.modes.althold import AltHoldMode
+from fcu.core.modes.auto import AutoMode
 from fcu.core.modes.base import CopterMode, FlightMode, ModeContext, Setpoints
 from fcu.core.modes.brake import BrakeMode
 from fcu.core.modes.guided import GuidedMode
@@ -17,12 +18,13 @@ MODE_CLASSES: dict[CopterMode, type[FlightMode]] = {
     CopterMode.RTL: RtlMode,
     CopterMode.LAND: LandMode,
     CopterMode.BRAKE: BrakeMode,
-    # CopterMode.AUTO: the missions issue adds AutoMode here.
+    CopterMode.AUTO: AutoMode,
 }
 
 __all__ = [
     "MODE_CLASSES",
     "AltHoldMode",
+    "AutoMode",
     "BrakeMode",
     "CopterMode",
     "FlightMode",

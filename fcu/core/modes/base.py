@@ -78,6 +78,30 @@ class ModeContext:
     limit_upper: bool = False
     disarm_requested: str | None = None
     mode_change_request: int | None = None
+    origin: tuple[float, float, float] | None = None  # EKF origin lat, lon (deg), alt AMSL (m)
+    auto_armed: bool = False  # AUTO may leave the ground (MISSION_START, throttle raised)
+    rally_ned_m: tuple[Vec3, ...] = ()
+    #: Requests from modes to the Autopilot, drained after each run: ("text", severity, text),
+    #: ("reached", seq), ("home", lat, lon, alt) / ("home_here",).
+    events: list[tuple] = field(default_factory=list)
+
+    def emit(self, *event) -> None:
+        """Queue an event for the Autopilot (see `events`)."""
+        self.events.append(event)
+
+    def location_to_ned(self, lat_deg: float, lon_deg: float, alt_m: float,
+                        relative: bool) -> Vec3 | None:  # fmt: skip
+        """A global location as NED metres from the origin (alt above home when `relative`)."""
+        if self.origin is None:
+            return None
+        from fcu.core.estimator.geodesy import lla_to_ne_m
+
+        lat0, lon0, alt0 = self.origin
+        n, e = lla_to_ne_m(lat_deg, lon_deg, lat0, lon0)
+        if relative:
+            home_d = self.home_ned_m[2] if self.home_ned_m is not None else 0.0
+            return (n, e, home_d - alt_m)
+        return (n, e, alt0 - alt_m)
 
     def request_disarm(self, reason: str) -> None:
         """Ask the Autopilot to disarm after this cycle (LAND/RTL touchdown)."""
@@ -88,6 +112,13 @@ class ModeContext:
         """Height above home (m), or above the EKF origin when home is unset."""
         home_d = self.home_ned_m[2] if self.home_ned_m is not None else 0.0
         return home_d - self.nav.pos_ned_m[2]
+
+    def follow_track(self, pos_ned_m: Vec3, vel_ned_m_s: Vec3, accel_ned_m_s2: Vec3) -> None:
+        """Targets from a moving track point: position, velocity and acceleration feed-forward."""
+        self.pos_ctl.set_pos_target((pos_ned_m[0], pos_ned_m[1]), (vel_ned_m_s[0], vel_ned_m_s[1]))
+        self.pos_ctl.accel_ff_ne = (accel_ned_m_s2[0], accel_ned_m_s2[1])
+        self.alt_ctl.set_pos_target(pos_ned_m[2], vel_ned_m_s[2])
+        self.alt_ctl.accel_ff_d = accel_ned_m_s2[2]
 
     def run_altitude(self, dt_s: float) -> float:
         """Run the z controller on the current estimate; returns collective throttle."""
@@ -131,6 +162,34 @@ class FlightMode:
 
     def exit(self) -> None:
         """Leave the mode."""
+
+    # --- optional capabilities (GCS commands); False = not supported in this mode ---------------
+    def pause(self) -> bool:
+        """DO_PAUSE_CONTINUE 0: stop smoothly and hold."""
+        return False
+
+    def resume(self) -> bool:
+        """DO_PAUSE_CONTINUE 1: continue what was paused."""
+        return False
+
+    def set_speed(self, kind: int, speed_m_s: float) -> bool:
+        """DO_CHANGE_SPEED: kind 0/1 horizontal, 2 climb, 3 descent (m/s)."""
+        return False
+
+    def set_yaw_target(self, yaw_rad: float, rate_rad_s: float) -> bool:
+        """CONDITION_YAW: turn to an absolute heading at a rate (0 = default slew)."""
+        return False
+
+    def slew_yaw(self, target_rad: float, rate_rad_s: float, dt_s: float) -> float:
+        """Move the heading target toward `target_rad` at most `rate_rad_s`; returns it."""
+        err = math.remainder(target_rad - self.yaw_sp_rad, 2.0 * math.pi)
+        step = rate_rad_s * dt_s
+        if abs(err) <= step:
+            self.yaw_sp_rad = math.remainder(target_rad, 2.0 * math.pi)
+        else:
+            self.yaw_sp_rad = math.remainder(self.yaw_sp_rad + math.copysign(step, err),
+                                             2.0 * math.pi)  # fmt: skip
+        return self.yaw_sp_rad
 
     # --- shared helpers (ArduCopter Mode:: helpers) ---------------------------------------------
     def pilot_lean_angles(self) -> tuple[float, float]:

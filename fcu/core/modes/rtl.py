@@ -1,5 +1,8 @@
 """RTL: climb to RTL_ALT, return to home at RTL_SPEED, loiter RTL_LOIT_TIME, descend and land.
 
+"Home" is the best return point: the closest rally point when one is closer than home (see
+`fcu.core.rally`); the return altitude is then at least the rally point's altitude.
+
 Phases follow ArduCopter mode_rtl: CLIMB (to max(RTL_ALT, current + RTL_CLIMB_MIN) above home),
 RETURN (straight line at the return altitude), LOITER_AT_HOME, FINAL_DESCENT (to RTL_ALT_FINAL
 and hold when it's > 0) or LAND (touchdown, then disarm).
@@ -13,6 +16,7 @@ from enum import IntEnum
 from fcu.core.modes.base import CopterMode, FlightMode, Setpoints
 from fcu.core.modes.land import run_landing
 from fcu.core.modes.track import LineTrack
+from fcu.core.rally import best_return_point
 
 
 class RtlPhase(IntEnum):
@@ -45,8 +49,15 @@ class RtlMode(FlightMode):
         ctx.alt_ctl.reset(nav.pos_ned_m[2], nav.vel_ned_m_s[2])
         cfg = ctx.cfg
         home_d = ctx.home_ned_m[2]
+        target, self.to_rally = best_return_point(
+            nav.pos_ned_m, ctx.home_ned_m, ctx.rally_ned_m,
+            include_home=cfg.rally_incl_home, limit_km=cfg.rally_limit_km,
+        )  # fmt: skip
+        self.target_ned_m = target
         h_now = home_d - nav.pos_ned_m[2]
         self.return_alt_m = max(cfg.rtl_alt_m, h_now + cfg.rtl_climb_min_m)
+        if self.to_rally:
+            self.return_alt_m = max(self.return_alt_m, home_d - target[2])
         self.phase = RtlPhase.CLIMB
         self._loiter_s = 0.0
         self._start_leg(
@@ -69,8 +80,7 @@ class RtlMode(FlightMode):
         nav = ctx.nav
         sp = (ctx.pos_ctl.pos_sp_ne_m[0], ctx.pos_ctl.pos_sp_ne_m[1], ctx.alt_ctl.pos_sp_d_m)
         pos, vel = self._track.advance(dt_s, hold=math.dist(nav.pos_ned_m, sp) > 10.0)
-        ctx.pos_ctl.set_pos_target((pos[0], pos[1]), (vel[0], vel[1]))
-        ctx.alt_ctl.set_pos_target(pos[2], vel[2])
+        ctx.follow_track(pos, vel, self._track.accel_ned_m_s2)
         roll, pitch = ctx.run_position(dt_s)
         thr = ctx.run_altitude(dt_s)
         return Setpoints(roll, pitch, self.yaw_sp_rad, 0.0, thr, spool_up=True)
@@ -80,13 +90,13 @@ class RtlMode(FlightMode):
         cfg = ctx.cfg
         if not ctx.armed or (ctx.landed and self.phase is not RtlPhase.LAND):
             return self.ground_idle()
-        home = ctx.home_ned_m
-        assert home is not None
+        home = self.target_ned_m
         if self.phase is RtlPhase.CLIMB:
             out = self._fly_track(dt_s)
             if self._track.done:
                 self.phase = RtlPhase.RETURN
-                self._start_leg((home[0], home[1], home[2] - self.return_alt_m), vertical=False)
+                home_d = ctx.home_ned_m[2] if ctx.home_ned_m is not None else home[2]
+                self._start_leg((home[0], home[1], home_d - self.return_alt_m), vertical=False)
             return out
         if self.phase is RtlPhase.RETURN:
             out = self._fly_track(dt_s)
@@ -102,7 +112,8 @@ class RtlMode(FlightMode):
                 if cfg.rtl_alt_final_m > 0.0:
                     self.phase = RtlPhase.FINAL_DESCENT
                     self._start_leg(
-                        (home[0], home[1], home[2] - cfg.rtl_alt_final_m), vertical=True
+                        (home[0], home[1], ctx.home_ned_m[2] - cfg.rtl_alt_final_m),
+                        vertical=True,
                     )
                 else:
                     self.phase = RtlPhase.LAND

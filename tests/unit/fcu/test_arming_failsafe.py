@@ -121,5 +121,5 @@ def test_commands_with_nan_are_denied(frames):
     assert ap.takeoff(float("nan")) is CommandResult.DENIED
     assert ap.set_home(float("nan"), 0.0, 0.0) is CommandResult.DENIED
     assert ap.set_mode(99) is CommandResult.DENIED
-    assert ap.set_mode(CopterMode.AUTO) is CommandResult.UNSUPPORTED
+    assert ap.set_mode(CopterMode.AUTO) is CommandResult.DENIED  # no mission stored
     assert ap.set_guided_position((float("nan"), 0.0, 0.0)) is CommandResult.DENIED

@@ -1,0 +1,72 @@
+"""Home as ArduCopter keeps it: from the first good EKF position while disarmed, following the
+vehicle until arming, re-set at arming, and left alone once DO_SET_HOME placed it."""
+
+from __future__ import annotations
+
+from fcu.core import Autopilot, ParameterStore
+from fcu.core.commands import CommandResult
+from tests.unit.fcu.conftest import ALT0, LAT0, LON0, standing_frame
+from tests.unit.fcu.test_link_gcs import Fcu
+
+READY_FRAMES = 4_000  # 10 s at 400 Hz: attitude and position estimates converged
+
+
+def _run(ap: Autopilot, start: int, n: int, **kw) -> int:
+    for i in range(start, start + n):
+        ap.step(standing_frame(i, **kw))
+    return start + n
+
+
+def test_home_is_set_before_arming_at_the_first_good_position():
+    ap = Autopilot(ParameterStore())
+    i = _run(ap, 0, 40)
+    assert ap.status.home is None  # no position estimate yet
+    i = _run(ap, i, READY_FRAMES)
+    nav = ap.estimator.state
+    assert nav.health.horiz_pos_ok and not ap.armed
+    home = ap.status.home
+    assert home is not None and home.pos_ned_m is not None
+    assert abs(home.lat_deg - LAT0) < 1e-5 and abs(home.lon_deg - LON0) < 1e-5
+    assert abs(home.alt_amsl_m - nav.alt_amsl_m) < 0.6
+    assert ap.ctx.home_ned_m == home.pos_ned_m
+
+
+def test_disarmed_home_follows_the_vehicle_and_arming_resets_it():
+    ap = Autopilot(ParameterStore())
+    i = _run(ap, 0, READY_FRAMES)
+    first = ap.status.home
+    assert first is not None
+    i = _run(ap, i, READY_FRAMES, alt_m=ALT0 + 5.0)  # carried up 5 m (GPS and baro agree)
+    moved = ap.status.home
+    assert moved.alt_amsl_m - first.alt_amsl_m > 3.0
+    assert ap.arm() is CommandResult.ACCEPTED
+    nav = ap.estimator.state
+    at_arming = ap.status.home
+    assert at_arming.alt_amsl_m == nav.alt_amsl_m and at_arming.lat_deg == nav.lat_deg
+    i = _run(ap, i, READY_FRAMES, alt_m=ALT0 + 10.0)
+    assert ap.status.home == at_arming  # armed: home stays where it was at arming
+
+
+def test_do_set_home_is_kept_while_disarmed_and_at_arming():
+    ap = Autopilot(ParameterStore())
+    i = _run(ap, 0, READY_FRAMES)
+    lat, lon = LAT0 + 1e-3, LON0 - 1e-3
+    assert ap.set_home(lat, lon, ALT0 + 20.0) is CommandResult.ACCEPTED
+    i = _run(ap, i, 800)
+    assert ap.status.home.lat_deg == lat
+    assert ap.arm() is CommandResult.ACCEPTED
+    home = ap.status.home
+    assert (home.lat_deg, home.lon_deg, home.alt_amsl_m) == (lat, lon, ALT0 + 20.0)
+
+
+def test_home_position_is_broadcast_before_arming(tmp_path):
+    fcu = Fcu(tmp_path)
+    try:
+        fcu.run_s(3.0)
+        assert not fcu.ap.armed
+        homes = fcu.of_type("HOME_POSITION")
+        assert homes, "no HOME_POSITION before arming"
+        assert abs(homes[-1].latitude - LAT0 * 1e7) < 100
+        assert abs(homes[-1].longitude - LON0 * 1e7) < 100
+    finally:
+        fcu.close()

@@ -1,9 +1,29 @@
-"""`quadsitl`: start the whole stack (sim + fcu, recording on) with one command.
+"""`quadsitl`: start the whole stack (sim + fcu, recording on) with one command, or a fleet.
 
 The launcher is a supervisor, not a component: it starts `sim` and `fcu` as child processes,
 forwards the options each understands, waits until both say they are ready, prints where a
 ground station connects, and then watches them. Ctrl-C or SIGTERM stops both cleanly (exit 0);
 if either child dies the other is stopped and the launcher exits non-zero naming the culprit.
+
+`quadsitl -n N` starts N such pairs following PX4's multi-vehicle convention (ARCHITECTURE.md).
+Instance i (0-based) gets:
+
+- sysid ``--sysid + i`` (default i+1) and sensor-noise seed ``--seed + i``;
+- sim port ``--sim-port + i`` (4560+i; with ``--sim-port 0`` each sim picks a free port);
+- TCP ``--tcp + 10*i`` (5760+10*i; -1 = off for all);
+- the first ``--out`` unchanged for every vehicle (default 127.0.0.1:14550: one GCS sees the
+  fleet, each vehicle sending from its own local port) and every further ``--out`` port + i
+  (default API 127.0.0.1:14540+i); ``--foxglove`` port + i;
+- parameters in ``params-v<i>.parm`` (or ``--params FILE`` with ``-v<i>`` before the suffix);
+- one MCAP per vehicle: ``<flights-dir>/<UTC stamp>-v<i>.mcap`` (or ``--record PATH`` with
+  ``-v<i>`` before the suffix);
+- a home of its own: the sim has no horizontal spawn option, so each vehicle spawns at the origin
+  of its own home, and the homes are shifted from ``--home`` (default ArduPilot CMAC) on a square
+  grid, ``--spacing`` metres apart (row-major: north by row, east by column), or read from
+  ``--spawn-file``: one vehicle a line, either ``north_m,east_m`` (metres from ``--home``) or
+  ``lat,lon,alt`` (deg, deg, m AMSL, absolute); blank lines and ``#`` comments are ignored.
+
+With ``-n 1`` (the default) nothing is offset or renamed: the stack is exactly the single vehicle.
 """
 
 from __future__ import annotations
@@ -17,15 +37,54 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+
+from sim.geo import CMAC_HOME, GeoPoint, checked_home, ned_to_geodetic, parse_home
 
 READY_TIMEOUT_S = 120.0  # first start compiles the physics kernel (numba), later ones are quick
+READY_TIMEOUT_PER_VEHICLE_S = 15.0  # a fleet starts 2N interpreters on few cores
+DEFAULT_OUTS = ("127.0.0.1:14550", "127.0.0.1:14540")
+MAX_FLEET = 250  # sysids stay in 1..255 and ports below 65536 with the defaults
+_WATCHED = ("sim: airframe ", "sim: listening on tcp:", "fcu: ready")
 
 
 @dataclass
 class Child:
+    """One supervised process and the first line it printed for each watched prefix."""
+
     name: str
     proc: subprocess.Popen[str]
+    seen: dict[str, str] = field(default_factory=dict)
+    ended: bool = False  # its output reached end of file (it exited)
+
+
+@dataclass(frozen=True)
+class VehiclePlan:
+    """Everything that differs between fleet members: ids, ports, files, home (deg, deg, m)."""
+
+    index: int  # 0-based instance number (PX4's -i)
+    label: str  # "" for a lone vehicle (names sim, fcu), else the index (sim0, fcu0, ...)
+    sysid: int
+    seed: int
+    sim_port: int
+    tcp_port: int  # -1 = no TCP server
+    outs: tuple[str, ...]
+    params: str | None
+    record: str | None  # explicit MCAP path, None = per --flights-dir / --no-record
+    home: str | None  # LAT,LON,ALT for the sim's --home, None = the sim's default
+    foxglove: str | None
+
+    @property
+    def sim_name(self) -> str:
+        return f"sim{self.label}"
+
+    @property
+    def fcu_name(self) -> str:
+        return f"fcu{self.label}"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -84,6 +143,29 @@ def build_parser() -> argparse.ArgumentParser:
         help="serve the flight live to Foxglove (3D + map) over WebSocket",
     )
     p.add_argument("--quiet", action="store_true", help="do not echo the children's output")
+    fleet = p.add_argument_group("fleet (PX4 multi-vehicle convention)")
+    fleet.add_argument(
+        "-n",
+        "--count",
+        type=int,
+        default=1,
+        metavar="N",
+        help="start N vehicles: instance i gets sysid+i, sim port+i, TCP+10*i, API out port+i, "
+        "and all share the first --out (the GCS port)",
+    )
+    fleet.add_argument(
+        "--spacing",
+        type=float,
+        default=5.0,
+        metavar="M",
+        help="distance between the homes of a fleet on a square grid (m)",
+    )
+    fleet.add_argument(
+        "--spawn-file",
+        default=None,
+        metavar="FILE",
+        help="homes of a fleet, one vehicle a line: NORTH_M,EAST_M from --home, or LAT,LON,ALT",
+    )
     return p
 
 
@@ -108,6 +190,154 @@ def _validate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None
         host, _, port = out.rpartition(":")
         if not host or not port.isdigit():
             parser.error(f"--out must be HOST:PORT, not {out!r}")
+    if not 1 <= args.count <= MAX_FLEET:
+        parser.error(f"-n must be a vehicle count in 1..{MAX_FLEET}, not {args.count}")
+    if not (math.isfinite(args.spacing) and args.spacing > 0.0):
+        parser.error(f"--spacing must be a distance > 0 m, not {args.spacing!r}")
+    if args.count > 1 and args.foxglove is not None:
+        host, _, port = args.foxglove.rpartition(":")
+        if not host or not port.isdigit():
+            parser.error(f"--foxglove must be HOST:PORT, not {args.foxglove!r}")
+
+
+def _with_port(host_port: str, offset: int) -> str:
+    host, _, port = host_port.rpartition(":")
+    return f"{host}:{int(port) + offset}"
+
+
+def _with_suffix(path: str, index: int) -> str:
+    """'flights/run.mcap', 2 -> 'flights/run-v2.mcap': the per-vehicle file of a fleet."""
+    p = Path(path)
+    return str(p.with_name(f"{p.stem}-v{index}{p.suffix}"))
+
+
+def read_spawn_file(text: str, base: GeoPoint) -> list[GeoPoint]:
+    """Homes from a spawn file: `north_m,east_m` (from `base`) or `lat,lon,alt` per line.
+
+    Blank lines and `#` comments are skipped. Offsets go through the sim's exact WGS-84 tangent
+    frame and keep `base`'s altitude, so every vehicle stands on the same flat ground level.
+    Raises ValueError naming the line on anything else.
+    """
+    homes: list[GeoPoint] = []
+    for number, raw in enumerate(text.splitlines(), start=1):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        parts = [x.strip() for x in line.split(",")]
+        try:
+            values = [float(x) for x in parts]
+        except ValueError:
+            raise ValueError(f"spawn file line {number}: not numbers: {raw.strip()!r}") from None
+        if not all(math.isfinite(v) for v in values):
+            raise ValueError(f"spawn file line {number}: not finite: {raw.strip()!r}")
+        if len(values) == 2:
+            homes.append(_offset_home(base, values[0], values[1]))
+        elif len(values) == 3:
+            try:
+                homes.append(checked_home(GeoPoint(*values)))
+            except ValueError as exc:
+                raise ValueError(f"spawn file line {number}: {exc}") from None
+        else:
+            raise ValueError(
+                f"spawn file line {number}: want NORTH_M,EAST_M or LAT,LON,ALT, got {raw.strip()!r}"
+            )
+    return homes
+
+
+def _offset_home(base: GeoPoint, north_m: float, east_m: float) -> GeoPoint:
+    point = ned_to_geodetic(np.array([north_m, east_m, 0.0]), base)
+    return GeoPoint(point.lat_deg, point.lon_deg, base.alt_amsl_m)
+
+
+def grid_homes(base: GeoPoint, count: int, spacing_m: float) -> list[GeoPoint]:
+    """`count` homes on a square grid `spacing_m` apart, row-major: north by row, east by column."""
+    columns = math.ceil(math.sqrt(count))
+    return [
+        _offset_home(base, (i // columns) * spacing_m, (i % columns) * spacing_m)
+        for i in range(count)
+    ]
+
+
+def _home_text(point: GeoPoint) -> str:
+    return f"{point.lat_deg:.9f},{point.lon_deg:.9f},{point.alt_amsl_m:.3f}"
+
+
+def _fleet_record_paths(args: argparse.Namespace, count: int) -> list[str]:
+    """One MCAP per vehicle: --record with -v<i>, or <flights-dir>/<UTC stamp>[-k]-v<i>.mcap."""
+    if args.record:
+        return [_with_suffix(args.record, i) for i in range(count)]
+    folder = Path(args.flights_dir)
+    stamp = datetime.now(UTC).strftime("%Y-%m-%dT%H-%M-%SZ")
+    k = 0
+    while True:  # a second fleet started in the same second gets -1, -2, ...
+        base = stamp if k == 0 else f"{stamp}-{k}"
+        paths = [folder / f"{base}-v{i}.mcap" for i in range(count)]
+        if not any(p.exists() for p in paths):
+            return [str(p) for p in paths]
+        k += 1
+
+
+def plan_fleet(args: argparse.Namespace) -> list[VehiclePlan]:
+    """The per-vehicle ids, ports, files and homes for validated launcher `args`.
+
+    Pure apart from reading --spawn-file and looking at --flights-dir for free names. Raises
+    ValueError (a message for the user) when the fleet does not fit: ids or ports out of range,
+    a spawn file with too few lines.
+    """
+    n = args.count
+    outs = tuple(args.out or DEFAULT_OUTS)
+    if n == 1 and args.spawn_file is None:
+        return [
+            VehiclePlan(
+                index=0, label="", sysid=args.sysid, seed=args.seed, sim_port=args.sim_port,
+                tcp_port=args.tcp, outs=outs, params=args.params, record=args.record,
+                home=args.home, foxglove=args.foxglove,
+            )
+        ]  # fmt: skip
+    base = parse_home(args.home) if args.home else GeoPoint(*CMAC_HOME)
+    if args.spawn_file is not None:
+        try:
+            text = Path(args.spawn_file).read_text()
+        except OSError as exc:
+            raise ValueError(f"cannot read --spawn-file: {exc}") from None
+        homes = read_spawn_file(text, base)
+        if len(homes) < n:
+            raise ValueError(
+                f"--spawn-file {args.spawn_file} has {len(homes)} positions for {n} vehicles"
+            )
+    else:
+        homes = grid_homes(base, n, args.spacing)
+    if not (args.sysid >= 1 and args.sysid + n - 1 <= 255):
+        raise ValueError(f"sysids {args.sysid}..{args.sysid + n - 1} do not fit in 1..255")
+    ports = [args.sim_port + n - 1 if args.sim_port else 0, args.tcp + 10 * (n - 1)]
+    ports += [int(o.rpartition(":")[2]) + n - 1 for o in outs[1:]]
+    if max(ports) > 65535:
+        raise ValueError(f"{n} vehicles need ports up to {max(ports)}, beyond 65535")
+    if n == 1:
+        label = [""]
+        records = [args.record] if args.record else [None]
+    else:
+        label = [str(i) for i in range(n)]
+        records = [None] * n if args.no_record else _fleet_record_paths(args, n)
+    plans = []
+    for i in range(n):
+        fleet = n > 1
+        plans.append(
+            VehiclePlan(
+                index=i,
+                label=label[i],
+                sysid=args.sysid + i,
+                seed=args.seed + i,
+                sim_port=args.sim_port + i if args.sim_port else 0,
+                tcp_port=args.tcp + 10 * i if args.tcp >= 0 else -1,
+                outs=(outs[0], *(_with_port(o, i) for o in outs[1:])),
+                params=(_with_suffix(args.params or "params.parm", i) if fleet else args.params),
+                record=records[i],
+                home=_home_text(homes[i]),
+                foxglove=_with_port(args.foxglove, i) if args.foxglove and fleet else args.foxglove,
+            )
+        )
+    return plans
 
 
 def _frame_from_banner(banner: str) -> str:
@@ -126,7 +356,11 @@ def _reader(child: Child, lines: queue.Queue[tuple[str, str | None]], echo: bool
         line = line.rstrip("\n")
         if echo:
             print(f"[{child.name}] {line}", flush=True)
+        for prefix in _WATCHED:
+            if line.startswith(prefix) and prefix not in child.seen:
+                child.seen[prefix] = line[len(prefix) :].strip()
         lines.put((child.name, line))
+    child.ended = True
     lines.put((child.name, None))
 
 
@@ -143,26 +377,86 @@ def _stop(children: list[Child], timeout_s: float = 5.0) -> None:
             c.proc.wait()
 
 
+def _sim_cmd(args: argparse.Namespace, plan: VehiclePlan) -> list[str]:
+    cmd = [
+        sys.executable, "-m", "sim", "serve",
+        "--port", str(plan.sim_port),
+        "--speed", args.speed,
+        "--airframe", args.airframe,
+        "--seed", str(plan.seed),
+        "--spawn-alt", str(args.spawn_alt),
+    ]  # fmt: skip
+    if plan.home:
+        cmd += [f"--home={plan.home}"]  # '=': a southern latitude starts with '-'
+    if args.stop_at > 0.0:
+        cmd += ["--stop-at", repr(args.stop_at)]
+    return cmd
+
+
+def _fcu_cmd(args: argparse.Namespace, plan: VehiclePlan, sim_port: str, frame: str) -> list[str]:
+    cmd = [sys.executable, "-m", "fcu", "--sim", f"tcp:127.0.0.1:{sim_port}"]
+    cmd += ["--sysid", str(plan.sysid), "--frame", frame]
+    for out in plan.outs:
+        cmd += ["--out", out]
+    cmd += ["--tcp", str(plan.tcp_port)]
+    if plan.params:
+        cmd += ["--params", plan.params]
+    if args.no_record:
+        cmd += ["--no-record"]
+    elif plan.record:
+        cmd += ["--record", plan.record]
+    else:
+        cmd += ["--flights-dir", args.flights_dir]
+    if plan.foxglove:
+        cmd += ["--foxglove", plan.foxglove]
+    return cmd
+
+
+def _print_single(plan: VehiclePlan, ready: str) -> None:
+    outs = plan.outs
+    print("quadsitl: stack is up", flush=True)
+    print(f"  QGroundControl / MAVProxy: udp {outs[0]}  (mavproxy.py --master=udp:{outs[0]})")
+    if len(outs) > 1:
+        print(f"  MAVSDK / API:              udp://:{outs[1].rsplit(':', 1)[1]}")
+    if plan.tcp_port >= 0:
+        print(f"  TCP (Mission Planner):     tcp:127.0.0.1:{plan.tcp_port}")
+    if ready:
+        print(f"  {ready}")
+    if plan.foxglove:
+        print(f"  Foxglove (live 3D/map):    ws://{plan.foxglove}  (Open connection > Foxglove WS)")
+    print("  Ctrl-C stops both processes.", flush=True)
+
+
+def _print_fleet(plans: list[VehiclePlan], sim_ports: list[str], records: list[str]) -> None:
+    gcs = plans[0].outs[0]
+    print(f"quadsitl: stack is up: a fleet of {len(plans)} vehicles", flush=True)
+    print(f"  QGroundControl / MAVProxy (whole fleet): udp {gcs}  (mavproxy.py --master=udp:{gcs})")
+    head = f"  {'i':>3} {'sysid':>5} {'sim':>6} {'API udp':>12} {'TCP':>6}  {'home':<36}"
+    print(head + " recording")
+    for plan, sim_port, record in zip(plans, sim_ports, records, strict=True):
+        api = f"udp://:{plan.outs[1].rsplit(':', 1)[1]}" if len(plan.outs) > 1 else "-"
+        tcp = str(plan.tcp_port) if plan.tcp_port >= 0 else "off"
+        print(
+            f"  {plan.index:>3} {plan.sysid:>5} {sim_port:>6} {api:>12} {tcp:>6}  "
+            f"{plan.home or '':<36} {record}"
+        )
+    if plans[0].foxglove:
+        print(f"  Foxglove (live 3D/map): ws://{plans[0].foxglove} .. port + {len(plans) - 1}")
+    print(f"  Ctrl-C stops all {2 * len(plans)} processes.", flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     _validate(args, parser)
+    try:
+        plans = plan_fleet(args)
+    except ValueError as exc:
+        parser.error(str(exc))
+    fleet = len(plans) > 1
+    timeout_s = READY_TIMEOUT_S + READY_TIMEOUT_PER_VEHICLE_S * (len(plans) - 1)
 
-    py = sys.executable
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    sim_cmd = [
-        py, "-m", "sim", "serve",
-        "--port", str(args.sim_port),
-        "--speed", args.speed,
-        "--airframe", args.airframe,
-        "--seed", str(args.seed),
-        "--spawn-alt", str(args.spawn_alt),
-    ]  # fmt: skip
-    if args.home:
-        sim_cmd += ["--home", args.home]
-    if args.stop_at > 0.0:
-        sim_cmd += ["--stop-at", repr(args.stop_at)]
-
     lines: queue.Queue[tuple[str, str | None]] = queue.Queue()
     children: list[Child] = []
     stopping = threading.Event()
@@ -183,70 +477,56 @@ def main(argv: list[str] | None = None) -> int:
         threading.Thread(target=_reader, args=(child, lines, not args.quiet), daemon=True).start()
         return child
 
-    def wait_for(name: str, prefix: str) -> str | None:
-        deadline = time.monotonic() + READY_TIMEOUT_S
+    def wait_for(child: Child, prefix: str, deadline: float) -> str | None:
+        """The rest of `child`'s first line starting with `prefix`; None if it died or timed out."""
         while time.monotonic() < deadline and not stopping.is_set():
+            if prefix in child.seen:
+                return child.seen[prefix]
+            if child.ended:
+                return None
             try:
-                who, line = lines.get(timeout=0.5)
+                lines.get(timeout=0.2)  # any line wakes us up; the reader fills child.seen
             except queue.Empty:
                 continue
-            if line is None:
-                if who == name or who == "launcher":
-                    return None
-                continue
-            if who == name and line.startswith(prefix):
-                return line[len(prefix) :].strip()
-        return None
+        return child.seen.get(prefix)
 
-    spawn("sim", sim_cmd)
-    banner = wait_for("sim", "sim: airframe ")
-    where = wait_for("sim", "sim: listening on tcp:") if banner is not None else None
-    if where is None:
+    def give_up(what: str) -> int:
         _stop(children)
         if stopping.is_set():
             return 0
-        print("quadsitl: the sim did not start (see its output above)", file=sys.stderr)
+        print(f"quadsitl: {what} did not start (see its output above)", file=sys.stderr)
         return 1
-    sim_port = where.rsplit(":", 1)[1]
 
-    # The autopilot's mixer must match the airframe's motor layout (the paper's preset is "+").
-    frame = args.frame or _frame_from_banner(banner or "")
-    fcu_cmd = [py, "-m", "fcu", "--sim", f"tcp:127.0.0.1:{sim_port}", "--sysid", str(args.sysid)]
-    fcu_cmd += ["--frame", frame]
-    for out in args.out or ["127.0.0.1:14550", "127.0.0.1:14540"]:
-        fcu_cmd += ["--out", out]
-    fcu_cmd += ["--tcp", str(args.tcp)]
-    if args.params:
-        fcu_cmd += ["--params", args.params]
-    if args.no_record:
-        fcu_cmd += ["--no-record"]
-    elif args.record:
-        fcu_cmd += ["--record", args.record]
+    # All sims first (they start in parallel), then all autopilots.
+    sims = [spawn(plan.sim_name, _sim_cmd(args, plan)) for plan in plans]
+    deadline = time.monotonic() + timeout_s
+    frames, sim_ports = [], []
+    for sim in sims:
+        banner = wait_for(sim, "sim: airframe ", deadline)
+        where = wait_for(sim, "sim: listening on tcp:", deadline) if banner is not None else None
+        if where is None:
+            return give_up(f"the sim {sim.name}" if fleet else "the sim")
+        sim_ports.append(where.rsplit(":", 1)[1])
+        # The autopilot's mixer must match the airframe's motor layout (the paper's preset is "+").
+        frames.append(args.frame or _frame_from_banner(banner or ""))
+
+    fcus = [
+        spawn(plan.fcu_name, _fcu_cmd(args, plan, port, frame))
+        for plan, port, frame in zip(plans, sim_ports, frames, strict=True)
+    ]
+    deadline = time.monotonic() + timeout_s
+    readies = []
+    for fcu in fcus:
+        ready = wait_for(fcu, "fcu: ready", deadline)
+        if ready is None:
+            return give_up(f"the fcu {fcu.name}" if fleet else "the fcu")
+        readies.append(ready)
+
+    if fleet:
+        records = [r.split("recording:", 1)[-1].strip() for r in readies]
+        _print_fleet(plans, sim_ports, records)
     else:
-        fcu_cmd += ["--flights-dir", args.flights_dir]
-    if args.foxglove:
-        fcu_cmd += ["--foxglove", args.foxglove]
-    spawn("fcu", fcu_cmd)
-    ready = wait_for("fcu", "fcu: ready")
-    if ready is None:
-        _stop(children)
-        if stopping.is_set():
-            return 0
-        print("quadsitl: the fcu did not start (see its output above)", file=sys.stderr)
-        return 1
-
-    outs = args.out or ["127.0.0.1:14550", "127.0.0.1:14540"]
-    print("quadsitl: stack is up", flush=True)
-    print(f"  QGroundControl / MAVProxy: udp {outs[0]}  (mavproxy.py --master=udp:{outs[0]})")
-    if len(outs) > 1:
-        print(f"  MAVSDK / API:              udp://:{outs[1].rsplit(':', 1)[1]}")
-    if args.tcp >= 0:
-        print(f"  TCP (Mission Planner):     tcp:127.0.0.1:{args.tcp}")
-    if ready:
-        print(f"  {ready}")
-    if args.foxglove:
-        print(f"  Foxglove (live 3D/map):    ws://{args.foxglove}  (Open connection > Foxglove WS)")
-    print("  Ctrl-C stops both processes.", flush=True)
+        _print_single(plans[0], readies[0])
 
     # Supervise: any child ending ends the stack.
     while not stopping.is_set():

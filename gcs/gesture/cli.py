@@ -51,6 +51,11 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--land-after-lost", type=float, default=5.0, metavar="S")
     p.add_argument("--max-frames", type=int, default=None)
+    p.add_argument(
+        "--realtime",
+        action="store_true",
+        help="play --video/--images at their frame rate in wall time (flying from a recording)",
+    )
     p.set_defaults(func=run_command)
     sub = p.add_subparsers(dest="gesture_command", metavar="SUBCOMMAND")
     e = sub.add_parser("eval", help="finger-count accuracy on a labelled image folder")
@@ -127,9 +132,14 @@ def run_command(args: argparse.Namespace) -> int:
         )
         n = 0
         last_print = time.monotonic()
+        wall_start = time.monotonic()
         for frame in frames:
             if args.max_frames is not None and n >= args.max_frames:
                 break
+            if args.realtime and camera is None:  # a camera is paced by itself
+                lag_s = wall_start + frame.time_us / 1e6 - time.monotonic()
+                if lag_s > 0:
+                    time.sleep(lag_s)
             result = session.step(frame)
             n += 1
             for action in result.output.actions:

@@ -81,8 +81,18 @@ class HandObservation:
 class HandDetectorBackend(Protocol):
     """Anything that turns a frame into a hand observation (contour detector, landmark model)."""
 
-    def detect(self, frame_bgr: np.ndarray, roi_xyxy: BoxXYXY | None = None) -> HandObservation:
-        """Find the hand in `frame_bgr` (optionally only inside `roi_xyxy`, full-frame px)."""
+    def detect(
+        self,
+        frame_bgr: np.ndarray,
+        roi_xyxy: BoxXYXY | None = None,
+        *,
+        roi_is_hand_box: bool = True,
+    ) -> HandObservation:
+        """Find the hand in `frame_bgr` (optionally only inside `roi_xyxy`, full-frame px).
+
+        `roi_is_hand_box`: the ROI is the hand's box (a labelled photo) rather than a search
+        window around it (tracking), so appearance is measured in it.
+        """
         ...
 
 
@@ -134,8 +144,18 @@ class ContourHandDetector:
         self._open_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (c.open_px, c.open_px))
         self._close_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (c.close_px, c.close_px))
 
-    def detect(self, frame_bgr: np.ndarray, roi_xyxy: BoxXYXY | None = None) -> HandObservation:
-        """Find the hand; with `roi_xyxy` (full-frame px) only a margin around it is searched."""
+    def detect(
+        self,
+        frame_bgr: np.ndarray,
+        roi_xyxy: BoxXYXY | None = None,
+        *,
+        roi_is_hand_box: bool = True,
+    ) -> HandObservation:
+        """Find the hand; with `roi_xyxy` (full-frame px) only a margin around it is searched.
+
+        Appearance features are measured in the ROI when it is the hand's box (labelled
+        photos, `roi_is_hand_box`), else in the found contour's box (a tracking window).
+        """
         frame = check_frame(frame_bgr)
         h_px, w_px = frame.shape[:2]
         region = self._region(w_px, h_px, roi_xyxy)
@@ -153,7 +173,8 @@ class ContourHandDetector:
             )
             return HandObservation.missing(geometry)
         geometry = self._geometry(shape, region, scale, mask)
-        box = geometry.box_xyxy if roi_xyxy is None else tuple(int(v) for v in roi_xyxy)
+        use_roi = roi_xyxy is not None and roi_is_hand_box
+        box = tuple(int(v) for v in roi_xyxy) if use_roi else geometry.box_xyxy  # type: ignore[union-attr]
         features = np.concatenate([shape_features(shape), appearance_features(frame, box)])
         if self.finger_model is not None:
             probs = self.finger_model.probabilities(features)[0]

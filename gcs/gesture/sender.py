@@ -18,6 +18,7 @@ whenever `min_rate_hz` would otherwise be missed. Time is injected (`now_s`).
 from __future__ import annotations
 
 import math
+import secrets
 from dataclasses import dataclass
 
 from pymavlink import mavutil
@@ -103,6 +104,7 @@ class MavlinkSender:
             )
         except Exception as exc:  # pymavlink raises bare OSError/ValueError/socket errors
             raise SenderError(f"cannot open MAVLink connection {url!r}: {exc}") from exc
+        conn.mav.seq = secrets.randbelow(256)  # see gcs.connection: no byte-identical reruns
         return cls(conn, **kw)  # type: ignore[arg-type]
 
     def wait_vehicle(self, timeout_s: float = 10.0) -> None:
@@ -204,6 +206,10 @@ class MavlinkSender:
         self._last = setpoint
         self._last_send_s = now_s
         self.stats.setpoints += 1
+
+    def stop_stream(self) -> None:
+        """Stop re-sending the last setpoint (after TAKEOFF/LAND: let the vehicle's mode act)."""
+        self._last = None
 
     def tick(self, now_s: float) -> None:
         """Heartbeat at 1 Hz; re-send the last setpoint if the stream would drop below rate."""

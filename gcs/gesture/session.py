@@ -21,7 +21,7 @@ import numpy as np
 
 from gcs.gesture.classifier import GestureClassifier, GestureState
 from gcs.gesture.detector import BoxXYXY, HandDetectorBackend, HandObservation
-from gcs.gesture.policy import PolicyOutput
+from gcs.gesture.policy import Action, PolicyOutput
 from gcs.gesture.sender import MavlinkSender
 from gcs.gesture.skin import BackgroundModel, SkinModel
 from gcs.gesture.sources import Frame
@@ -79,11 +79,26 @@ class GestureSession:
         self.clock_s = clock_s
         self.track_margin = track_margin
         self._roi: BoxXYXY | None = None
+        self.streaming = False
+
+    def _update_streaming(self, output: PolicyOutput) -> None:
+        """Setpoints stream from the first engagement until a TAKEOFF or LAND action.
+
+        ArduCopter drops a GUIDED takeoff (or ignores LAND) when setpoints keep arriving, so
+        after those actions the stream pauses until the operator engages again; in between,
+        a disengaged or lost hand streams the hover setpoint (the dead-man's hold).
+        """
+        if any(a in (Action.TAKEOFF, Action.LAND) for a in output.actions):
+            self.streaming = False
+            assert self.sender is not None
+            self.sender.stop_stream()
+        elif output.engaged:
+            self.streaming = True
 
     def step(self, frame: Frame) -> StepResult:
         """Detect, classify, decide and send for one frame."""
         t0 = self.clock_s()
-        obs = self.detector.detect(frame.image_bgr, self._roi)
+        obs = self.detector.detect(frame.image_bgr, self._roi, roi_is_hand_box=False)
         if not obs.found and self._roi is not None:  # lost the track: search everywhere
             obs = self.detector.detect(frame.image_bgr, None)
         self._roi = self._next_roi(obs, frame.image_bgr.shape)
@@ -94,7 +109,9 @@ class GestureSession:
             self.sender.poll()
             for action in output.actions:
                 self.sender.act(action)
-            self.sender.send(output.setpoint, now)
+            self._update_streaming(output)
+            if self.streaming:
+                self.sender.send(output.setpoint, now)
             self.sender.tick(now)
         latency = self.clock_s() - t0
         result = StepResult(frame, obs, state, output, latency)

@@ -184,3 +184,55 @@ def write_labelled_folder(
                 cv2.imwrite(str(root / name), hand.image_bgr)
                 out.writerow([name, count, *hand.box_xyxy])
     return root
+
+
+@dataclass(frozen=True, slots=True)
+class GestureStep:
+    """One segment of a scripted SYNTHETIC gesture clip.
+
+    `fingers` None = no hand in view; `offset_norm` (x right, y down) moves the palm from the
+    frame centre in the detector's -1..1 units; `tilt_rad` tilts the hand.
+    """
+
+    duration_s: float
+    fingers: int | None
+    offset_norm: tuple[float, float] = (0.0, 0.0)
+    tilt_rad: float = 0.0
+
+
+def write_gesture_clip(
+    folder: str | Path,
+    steps: list[GestureStep],
+    rng: np.random.Generator,
+    *,
+    fps: float = 30.0,
+    size_wh: tuple[int, int] = (320, 240),
+    background_kind: str = "gradient",
+) -> int:
+    """Render a scripted clip as numbered JPEGs (for `gcs gesture --images DIR`); frame count.
+
+    One background and skin tone for the whole clip (a steady camera), so the same frozen
+    background and colour model hold throughout.
+    """
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    w, h = size_wh
+    tone = SKIN_TONES_BGR[0]
+    seed = int(rng.integers(0, 2**32))  # same seed each frame: the same background
+    index = 0
+    for step in steps:
+        for _ in range(max(1, round(step.duration_s * fps))):
+            frame_rng = np.random.default_rng(seed)
+            if step.fingers is None:
+                image = render_empty(frame_rng, background_kind=background_kind, size_wh=size_wh)
+            else:
+                cx = (1.0 + step.offset_norm[0]) * w / 2.0
+                cy = (1.0 + step.offset_norm[1]) * h / 2.0
+                image = render_hand(
+                    frame_rng, fingers=step.fingers, size_wh=size_wh, centre_px=(cx, cy),
+                    palm_radius_px=0.1 * h, tilt_rad=step.tilt_rad,
+                    background_kind=background_kind, lighting_gain=1.0, tone_bgr=tone,
+                ).image_bgr  # fmt: skip
+            cv2.imwrite(str(out / f"frame_{index:05d}.jpg"), image, [cv2.IMWRITE_JPEG_QUALITY, 92])
+            index += 1
+    return index

@@ -58,6 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     rec = p.add_mutually_exclusive_group()
     rec.add_argument("--record", default=None, metavar="PATH", help="record this run to PATH")
     rec.add_argument("--no-record", action="store_true", help="do not record")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --record file")
     p.add_argument(
         "--flights-dir", default="flights", help="folder for recordings named by start time"
     )
@@ -79,6 +80,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--sysid must be 1..255")
     if args.tcp < -1 or args.tcp > 65535:
         parser.error("--tcp must be a port number or -1")
+    if args.record and not args.no_record and not args.force and Path(args.record).exists():
+        parser.error(f"--record: {args.record} exists; use --force to overwrite it")
     sim = _host_port(args.sim, "--sim", parser)
     outs = [_host_port(o, "--out", parser) for o in (args.out or [])] or None
     cfg = FcuConfig(

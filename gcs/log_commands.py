@@ -33,8 +33,17 @@ def _cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _exists_message(path: Path) -> str | None:
+    """The refusal for an existing output file (None if free): nothing is overwritten silently."""
+    if path.exists():
+        return f"{path} exists; use --force to overwrite it"
+    return None
+
+
 def _cmd_convert(args: argparse.Namespace) -> int:
     src, dst = Path(args.src), Path(args.dst)
+    if not args.force and (why := _exists_message(dst)):
+        return _fail(why)
     kinds = (src.suffix.lower(), dst.suffix.lower())
     try:
         if kinds == (".mcap", ".tlog"):
@@ -58,6 +67,13 @@ def _cmd_convert(args: argparse.Namespace) -> int:
 
 
 def _cmd_recover(args: argparse.Namespace) -> int:
+    if not args.force:
+        src = Path(args.file)
+        taken = Path(args.out) if args.out else None
+        if taken is None and not args.no_backup:
+            taken = src.with_name(src.name + ".bak")  # an older backup is the user's file too
+        if taken is not None and (why := _exists_message(taken)):
+            return _fail(why)
     try:
         report = recover(args.file, args.out, backup=not args.no_backup)
     except _USER_ERRORS as exc:
@@ -102,6 +118,10 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
     src = Path(args.file)
     out = Path(args.out) if args.out else src.with_name(src.stem + "_plots")
+    if not args.force and out.is_dir() and any(out.iterdir()):
+        return _fail(f"{out} exists and is not empty; use --force to overwrite figures in it")
+    if not args.force and out.exists() and not out.is_dir():
+        return _fail(f"{out} exists and is not a folder")
     try:
         report = plot_recording(open_recording(src), out)
     except _USER_ERRORS as exc:
@@ -137,12 +157,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("dst")
     p.add_argument("--link", action="append", help="only this link (repeatable; MCAP->tlog)")
     p.add_argument("--direction", choices=("rx", "tx"), help="only this direction (MCAP->tlog)")
+    p.add_argument("--force", action="store_true", help="overwrite DST if it exists")
     p.set_defaults(func=_cmd_convert)
 
     p = log_sub.add_parser("recover", help="rewrite a damaged/killed recording whole")
     p.add_argument("file")
     p.add_argument("--out", help="write here instead of replacing FILE")
     p.add_argument("--no-backup", action="store_true", help="do not keep FILE.bak")
+    p.add_argument("--force", action="store_true", help="overwrite --out or FILE.bak if they exist")
     p.set_defaults(func=_cmd_recover)
 
     p = subparsers.add_parser("replay", help="re-send a recording's vehicle traffic over UDP")
@@ -157,4 +179,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("plot", help="PNG figures (paper set + flight review)")
     p.add_argument("file", help="recording (.mcap)")
     p.add_argument("--out", help="output folder (default FILE_plots next to FILE)")
+    p.add_argument("--force", action="store_true", help="write into a folder that has files")
     p.set_defaults(func=_cmd_plot)

@@ -10,6 +10,8 @@ corrupt or unreadable file never crashes the fcu: defaults stay, and the reason 
 
 from __future__ import annotations
 
+import contextlib
+import glob
 import json
 import math
 import os
@@ -30,6 +32,10 @@ _INT_LIMITS = {
 
 class ParamError(ValueError):
     """A parameter set or load was refused; the message says why."""
+
+
+class ParamSaveError(ParamError):
+    """The values are applied in memory but could not be written (full disk, read-only)."""
 
 
 def _as_float32(value: float) -> float:
@@ -67,8 +73,10 @@ class ParameterStore:
         self._callbacks: list[ChangeCallback] = []
         self.path: Path | None = Path(path) if path is not None else None
         self.load_errors: list[str] = []
-        if self.path is not None and self.path.exists():
-            self.load(self.path)
+        if self.path is not None:
+            _remove_stale_tmp(self.path)  # left by an fcu killed mid-save
+            if self.path.exists():
+                self.load(self.path)
 
     # --- access -----------------------------------------------------------------------------
     def __contains__(self, name: object) -> bool:
@@ -155,11 +163,18 @@ class ParameterStore:
             text = "".join(f"{n},{_format_value(v)}\n" for n, v in self.items())
         target.parent.mkdir(parents=True, exist_ok=True)
         tmp = target.with_name(f".{target.name}.tmp{os.getpid()}")
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, target)
+        try:
+            with open(tmp, "w", encoding="utf-8") as fh:
+                fh.write(text)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, target)
+        except OSError as exc:  # full disk, read-only folder: the old file stays as it was
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+            raise ParamSaveError(f"cannot save parameters to {target}: {exc}") from None
+        _fsync_dir(target.parent)
+        _remove_stale_tmp(target)
 
     def load(self, path: str | os.PathLike[str]) -> list[str]:
         """Apply a saved file. Bad entries are skipped; an unreadable file keeps the defaults.
@@ -173,6 +188,37 @@ class ParameterStore:
             return self.load_errors
         self.load_errors = self.set_many(entries, save=False)
         return self.load_errors
+
+
+def _fsync_dir(folder: Path) -> None:
+    """Make the rename itself durable (power loss); not every filesystem allows it."""
+    with contextlib.suppress(OSError):
+        fd = os.open(folder, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _remove_stale_tmp(target: Path) -> None:
+    """Delete `.NAME.tmpPID` left by a process killed mid-save (PID no longer running)."""
+    prefix = f".{target.name}.tmp"
+    for tmp in target.parent.glob(f"{glob.escape(prefix)}*"):
+        pid_text = tmp.name[len(prefix) :]
+        if not pid_text.isdigit() or int(pid_text) == os.getpid() or _pid_alive(int(pid_text)):
+            continue
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists but not ours
+        return True
+    return True
 
 
 def _format_value(v: float) -> str:

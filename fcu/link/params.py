@@ -42,7 +42,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from fcu.core.param_defs import ParamType
-from fcu.core.params import ParamError, ParameterStore
+from fcu.core.params import ParamError, ParameterStore, ParamSaveError
 from fcu.core.sensors import SensorFrame
 from fcu.link.gcs import GcsEndpoint, Request
 from fcu.link.heartbeat import statustext_messages
@@ -318,6 +318,9 @@ class ParamProtocol:
         self._in_set, self._echoed = name, False
         try:
             self.store.set(name, from_wire(d.type, value, d.min, d.max))
+        except ParamSaveError as exc:  # applied, echoed by the callback, but not persisted
+            self._send_text(_M.MAV_SEVERITY_CRITICAL, f"Param {name} not saved: {exc}")
+            return
         except ParamError as exc:
             self.refused_sets += 1
             self._broadcast_value(name)  # the unchanged value, as ArduPilot answers

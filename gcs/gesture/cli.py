@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import os
 import sys
 import time
 from typing import Any
@@ -43,6 +44,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--no-send", action="store_true", help="run the pipeline without MAVLink")
     p.add_argument("--preview", metavar="OUT.mp4", help="write annotated frames to a video")
     p.add_argument("--record", metavar="OUT.mcap", help="record gesture events to MCAP")
+    p.add_argument("--force", action="store_true", help="overwrite --preview/--record files")
     p.add_argument("--arm-by-gesture", action="store_true", help="takeoff gesture also arms")
     p.add_argument(
         "--calibrate",
@@ -85,6 +87,10 @@ def eval_command(args: argparse.Namespace) -> int:
 
 def run_command(args: argparse.Namespace) -> int:
     """`gcs gesture --camera/--video/--images`: run the loop until the source ends or Ctrl-C."""
+    for flag, target in (("--preview", args.preview), ("--record", args.record)):
+        if target and not args.force and os.path.exists(target):
+            print(f"gcs gesture: {flag} {target} exists; use --force to overwrite", file=sys.stderr)
+            return 2
     camera = args.camera
     if camera is None and args.video is None and args.images is None:
         camera = 0

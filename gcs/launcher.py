@@ -5,6 +5,21 @@ forwards the options each understands, waits until both say they are ready, prin
 ground station connects, and then watches them. Ctrl-C or SIGTERM stops both cleanly (exit 0);
 if either child dies the other is stopped and the launcher exits non-zero naming the culprit.
 
+With ``--restart`` a child that dies is started again instead, with the same arguments, and the
+launcher says so (``quadsitl: fcu exited with code -9 at 20:31:07Z; restarting (1)``):
+
+- a restarted sim listens on the port the first one got (also with ``--sim-port 0``), so the fcu,
+  which keeps retrying its sim link, reconnects by itself. A new sim is a new world: the vehicle
+  stands at home, disarmed, and its clock starts again; the fcu sees sim time go back and reboots
+  its core (the GCS sees "Sim link lost", "Sim link restored", then a disarmed vehicle on the
+  ground).
+- a restarted fcu reloads its parameter file (every PARAM_SET was saved to it) and rejoins the
+  sim, whose world kept its state: like an autopilot rebooting in flight, the new fcu starts
+  disarmed, so a vehicle that was flying falls. GCSs reconnect to the same ports. A ``--record``
+  file is not overwritten: restart k records to ``<stem>-r<k><suffix>`` (the next free k).
+- more than ``--max-restarts`` restarts within ``--restart-window`` seconds (wall clock, over all
+  children) is a crash loop: the launcher stops everything and exits non-zero.
+
 `quadsitl -n N` starts N such pairs following PX4's multi-vehicle convention (ARCHITECTURE.md).
 Instance i (0-based) gets:
 
@@ -37,7 +52,8 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -131,6 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
     rec = p.add_mutually_exclusive_group()
     rec.add_argument("--record", default=None, metavar="PATH", help="MCAP file to record to")
     rec.add_argument("--no-record", action="store_true", help="do not record")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --record file")
     p.add_argument(
         "--flights-dir", default="flights", help="folder for recordings named by start time"
     )
@@ -143,6 +160,26 @@ def build_parser() -> argparse.ArgumentParser:
         help="serve the flight live to Foxglove (3D + map) over WebSocket",
     )
     p.add_argument("--quiet", action="store_true", help="do not echo the children's output")
+    sup = p.add_argument_group("supervision")
+    sup.add_argument(
+        "--restart",
+        action="store_true",
+        help="restart a child that dies (same arguments, same ports) instead of stopping the stack",
+    )
+    sup.add_argument(
+        "--max-restarts",
+        type=int,
+        default=3,
+        metavar="N",
+        help="with --restart: give up (exit non-zero) after N restarts within --restart-window",
+    )
+    sup.add_argument(
+        "--restart-window",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="with --restart: the wall-clock window (s) in which --max-restarts counts",
+    )
     fleet = p.add_argument_group("fleet (PX4 multi-vehicle convention)")
     fleet.add_argument(
         "-n",
@@ -194,6 +231,10 @@ def _validate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None
         parser.error(f"-n must be a vehicle count in 1..{MAX_FLEET}, not {args.count}")
     if not (math.isfinite(args.spacing) and args.spacing > 0.0):
         parser.error(f"--spacing must be a distance > 0 m, not {args.spacing!r}")
+    if args.max_restarts < 0:
+        parser.error(f"--max-restarts must be a count >= 0, not {args.max_restarts}")
+    if not (math.isfinite(args.restart_window) and args.restart_window > 0.0):
+        parser.error(f"--restart-window must be a time > 0 s, not {args.restart_window!r}")
     if args.count > 1 and args.foxglove is not None:
         host, _, port = args.foxglove.rpartition(":")
         if not host or not port.isdigit():
@@ -340,6 +381,51 @@ def plan_fleet(args: argparse.Namespace) -> list[VehiclePlan]:
     return plans
 
 
+class RestartBudget:
+    """At most `max_restarts` restarts within any `window_s` of wall time (a crash-loop guard).
+
+    Pure: the caller passes the (monotonic) time, so the rule is testable without sleeping.
+    """
+
+    def __init__(self, max_restarts: int, window_s: float) -> None:
+        if max_restarts < 0 or not (math.isfinite(window_s) and window_s > 0.0):
+            raise ValueError(f"bad restart budget: {max_restarts} in {window_s!r} s")
+        self.max_restarts = max_restarts
+        self.window_s = window_s
+        self.times_s: list[float] = []  # of the restarts granted, within the window
+        self.total = 0  # restarts granted since start
+
+    def allow(self, now_s: float) -> bool:
+        """True (and counted) if one more restart at `now_s` stays within the budget."""
+        self.times_s = [t for t in self.times_s if now_s - t < self.window_s]
+        if len(self.times_s) >= self.max_restarts:
+            return False
+        self.times_s.append(now_s)
+        self.total += 1
+        return True
+
+
+def _restart_record(path: str | None, k: int) -> str | None:
+    """'flights/run.mcap', 2 -> 'flights/run-r2.mcap': restart k never overwrites a recording."""
+    if path is None or k == 0:
+        return path
+    p = Path(path)
+    return str(p.with_name(f"{p.stem}-r{k}{p.suffix}"))
+
+
+def _free_restart_record(path: str | None, k: int) -> str | None:
+    """The first `_restart_record(path, j)`, j >= k, that does not exist yet (none is overwritten,
+    and the fcu, which refuses an existing file without --force, starts)."""
+    while (name := _restart_record(path, k)) is not None and k > 0 and Path(name).exists():
+        k += 1
+    return name
+
+
+def _exit_text(name: str, rc: int) -> str:
+    """'fcu exited with code -9 at 20:31:07Z' (wall clock UTC: when a user should look)."""
+    return f"{name} exited with code {rc} at {datetime.now(UTC).strftime('%H:%M:%SZ')}"
+
+
 def _frame_from_banner(banner: str) -> str:
     """'kisilowski2020 (frame +), 400 Hz ...' -> '+'; X when the sim does not say."""
     marker = "(frame "
@@ -404,7 +490,7 @@ def _fcu_cmd(args: argparse.Namespace, plan: VehiclePlan, sim_port: str, frame: 
     if args.no_record:
         cmd += ["--no-record"]
     elif plan.record:
-        cmd += ["--record", plan.record]
+        cmd += ["--record", plan.record] + (["--force"] if args.force else [])
     else:
         cmd += ["--flights-dir", args.flights_dir]
     if plan.foxglove:
@@ -454,6 +540,10 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         parser.error(str(exc))
     fleet = len(plans) > 1
+    if not args.force:
+        for plan in plans:
+            if plan.record and Path(plan.record).exists():
+                parser.error(f"--record: {plan.record} exists; use --force to overwrite it")
     timeout_s = READY_TIMEOUT_S + READY_TIMEOUT_PER_VEHICLE_S * (len(plans) - 1)
 
     env = dict(os.environ, PYTHONUNBUFFERED="1")
@@ -528,20 +618,49 @@ def main(argv: list[str] | None = None) -> int:
     else:
         _print_single(plans[0], readies[0])
 
-    # Supervise: any child ending ends the stack.
+    # Supervise: any child ending ends the stack, unless --restart starts it again.
+    respawn: dict[str, Callable[[int], list[str]]] = {}
+    for plan, port, frame in zip(plans, sim_ports, frames, strict=True):
+        fixed = replace(plan, sim_port=int(port))  # a restarted sim keeps the port it got
+        respawn[plan.sim_name] = lambda _k, fixed=fixed: _sim_cmd(args, fixed)
+        respawn[plan.fcu_name] = lambda k, plan=plan, port=port, frame=frame: _fcu_cmd(
+            args, replace(plan, record=_free_restart_record(plan.record, k)), port, frame
+        )
+    budget = RestartBudget(args.max_restarts, args.restart_window)
+    restarts: dict[str, int] = {}
     while not stopping.is_set():
-        for c in children:
+        for c in list(children):
             rc = c.proc.poll()
-            if rc is not None:
-                others = [o for o in children if o is not c]
-                _stop(others)
+            if rc is None:
+                continue
+            if stopping.is_set():
+                break  # Ctrl-C reached the children too: a stop, not a death to restart
+            if args.restart and budget.allow(time.monotonic()):
+                k = restarts[c.name] = restarts.get(c.name, 0) + 1
+                children.remove(c)
+                new = spawn(c.name, respawn[c.name](k))
                 print(
-                    f"quadsitl: {c.name} exited with code {rc}; stopped "
-                    + ", ".join(o.name for o in others),
+                    f"quadsitl: {_exit_text(c.name, rc)}; restarting ({budget.total}), "
+                    f"pid {new.proc.pid}",
                     file=sys.stderr,
                     flush=True,
                 )
-                return rc if rc != 0 else 1
+                continue
+            others = [o for o in children if o is not c]
+            _stop(others)
+            why = (
+                f"; restart limit reached ({budget.max_restarts} in {budget.window_s:g} s), "
+                "giving up"
+                if args.restart
+                else ""
+            )
+            died = _exit_text(c.name, rc) if args.restart else f"{c.name} exited with code {rc}"
+            print(
+                f"quadsitl: {died}{why}; stopped " + ", ".join(o.name for o in others),
+                file=sys.stderr,
+                flush=True,
+            )
+            return rc if rc != 0 else 1
         try:
             lines.get(timeout=0.5)
         except queue.Empty:

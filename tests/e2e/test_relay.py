@@ -9,6 +9,7 @@ STATUSTEXT so the "never twice" check does not depend on the lossy link.
 from __future__ import annotations
 
 import contextlib
+import signal
 import socket
 import subprocess
 import sys
@@ -232,3 +233,89 @@ def test_commands_complete_with_retries_and_duplicated_packets_never_act_twice(s
     assert not watcher.armed()
     up = stats["gcs->vehicle"]
     assert up["duplicated"] == up["forwarded"] > 0  # every command that got through came twice
+
+
+@pytest.fixture
+def realtime_stack(tmp_path):
+    """A real-time stack (the relay delays and the GCS heartbeats run on the wall clock)."""
+    (tmp_path / "params.parm").write_text("DISARM_DELAY 0\n")
+    s = Stack(tmp_path, speed="1").start()
+    yield s
+    s.stop()
+
+
+class Beating:
+    """Heartbeats at 1 Hz of wall time from `gcs` (sysid 255 = SYSID_MYGCS), draining replies."""
+
+    def __init__(self, gcs: LossyGcs) -> None:
+        self.gcs = gcs
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        while not self.stop.is_set():
+            self.gcs.send(_M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
+            self.gcs.poll(1.0)
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(5.0)
+
+
+def test_gcs_failsafe_holds_over_the_impaired_relay_and_triggers_when_the_relay_dies(
+    realtime_stack,
+):
+    stack = realtime_stack
+    watcher = stack.connect(source_system=254)  # lossless view; its sysid is not SYSID_MYGCS
+    relay = RelayProcess(stack.gcs_udp_port, IMPAIRED, seed=13)
+    gcs = LossyGcs(relay.port)
+    beating = None
+    try:
+        gcs.wait_heartbeat()
+        beating = Beating(gcs)
+        watcher.conn.mav.param_set_send(1, 1, b"FS_GCS_ENABLE", 1, _M.MAV_PARAM_TYPE_INT8)
+        watcher.wait_message("PARAM_VALUE", 5.0, condition=lambda m: m.param_id == "FS_GCS_ENABLE")
+        watcher.conn.mav.param_request_read_send(1, 1, b"FS_GCS_TIMEOUT", -1)
+        timeout_s = watcher.wait_message(
+            "PARAM_VALUE", 5.0, condition=lambda m: m.param_id == "FS_GCS_TIMEOUT"
+        ).param_value
+        watcher.wait_armable()
+        assert watcher.set_mode("GUIDED") == _M.MAV_RESULT_ACCEPTED
+        assert watcher.arm() == _M.MAV_RESULT_ACCEPTED
+        assert watcher.takeoff(3.0) == _M.MAV_RESULT_ACCEPTED
+        watcher.wait_rel_alt_m(2.6, 3.4, timeout_sim_s=20.0)
+        # alive but impaired: >= 2x FS_GCS_TIMEOUT of sim time without a failsafe
+        t_alive = watcher.sim_time_s
+        modes = set()
+        while watcher.sim_time_s - t_alive < 2.0 * timeout_s + 1.0:
+            msg = watcher.recv(2.0)
+            if msg is not None and msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1:
+                modes.add(int(msg.custom_mode))
+        alive_s = watcher.sim_time_s - t_alive
+        assert modes == {MODES["GUIDED"]}, modes
+        assert not [t for t in watcher.texts if "GCS Failsafe" in t], watcher.texts
+        # the relay process dies: the link is really gone
+        relay.proc.send_signal(signal.SIGKILL)
+        relay.proc.wait()
+        t_kill = watcher.sim_time_s
+        watcher.wait_message(
+            "HEARTBEAT",
+            timeout_s + 3.0,
+            condition=lambda m: m.get_srcComponent() == 1 and m.custom_mode == MODES["RTL"],
+        )
+        after_kill_s = watcher.sim_time_s - t_kill
+        print(
+            f"\nFS_GCS_TIMEOUT {timeout_s:.1f} s: no failsafe over {alive_s:.1f} s sim through "
+            f"the impaired relay ({gcs.sent} GCS datagrams sent); RTL {after_kill_s:.2f} s sim "
+            "after the relay was killed"
+        )
+        assert after_kill_s <= timeout_s + 1.5
+        assert "GCS Failsafe" in watcher.texts
+    finally:
+        if beating is not None:
+            beating.close()
+        gcs.close()
+        relay.stop()
+        watcher.conn.mav.param_set_send(1, 1, b"FS_GCS_ENABLE", 0, _M.MAV_PARAM_TYPE_INT8)
+        watcher.close()

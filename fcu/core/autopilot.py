@@ -265,9 +265,11 @@ class Autopilot:
         if new is None:
             return
         old = self._home
-        if old is not None and old.pos_ned_m is not None and new.pos_ned_m is not None:
-            if math.dist(old.pos_ned_m, new.pos_ned_m) < HOME_UPDATE_MIN_MOVE_M:
-                return
+        if (
+            old is not None and old.pos_ned_m is not None and new.pos_ned_m is not None
+            and math.dist(old.pos_ned_m, new.pos_ned_m) < HOME_UPDATE_MIN_MOVE_M
+        ):  # fmt: skip
+            return
         self._home = new
         self.ctx.home_ned_m = new.pos_ned_m
 
@@ -374,9 +376,9 @@ class Autopilot:
         nav = self.estimator.state
         if not self._home_locked:  # ArduCopter re-sets home at arming unless DO_SET_HOME locked it
             home = self._home_from_ekf()
-            if home is None and self._home is None and nav.origin_set:
-                if math.isfinite(nav.lat_deg):  # forced arming without a good position
-                    home = self._make_home(nav.lat_deg, nav.lon_deg, nav.alt_amsl_m)
+            forced_no_pos = home is None and self._home is None and nav.origin_set
+            if forced_no_pos and math.isfinite(nav.lat_deg):
+                home = self._make_home(nav.lat_deg, nav.lon_deg, nav.alt_amsl_m)
             if home is not None:
                 self._home = home
                 self.ctx.home_ned_m = home.pos_ned_m
@@ -857,6 +859,11 @@ class Autopilot:
     def mode(self) -> FlightMode:
         """The active flight mode object."""
         return self._mode
+
+    @property
+    def pilot(self) -> PilotInput:
+        """The stick input in use (RC override / MANUAL_CONTROL, centred after RC failsafe)."""
+        return self._pilot
 
     @property
     def status(self) -> VehicleStatus:

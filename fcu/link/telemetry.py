@@ -377,7 +377,7 @@ class TelemetrySource:
         else:
             chans = [
                 _clip(1500 + 500 * pilot.roll, 1000, 2000),
-                _clip(1500 - 500 * pilot.pitch, 1000, 2000),  # stick back = nose up = low PWM
+                _clip(1500 + 500 * pilot.pitch, 1000, 2000),  # stick back = nose up = high PWM
                 _clip(1000 + 1000 * pilot.throttle, 1000, 2000),
                 _clip(1500 + 500 * pilot.yaw, 1000, 2000),
             ]

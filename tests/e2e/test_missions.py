@@ -26,6 +26,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 import pytest
 from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from fcu.core.estimator.geodesy import lla_to_ne_m, ne_m_to_lla
 from fcu.core.geometry import quat_from_euler
@@ -36,8 +37,20 @@ pytestmark = pytest.mark.e2e
 
 ROOT = Path(__file__).resolve().parents[2]
 HOME = (-35.363261, 149.165230, 584.0)
-_M = mavutil.mavlink
+# MAVLink 2 whatever the session imported first (MAVLINK20 only counts before mavutil's import):
+# MISSION_ITEM_INT needs its mission_type extension for fence and rally plans.
+_M = mavlink2
 WALL_LIMIT_S = 240.0
+
+
+def mavlink2_connection(address: str, sysid: int = 255, compid: int = 190):
+    """A pymavlink connection that speaks MAVLink 2 even if mavutil was loaded for MAVLink 1."""
+    conn = mavutil.mavlink_connection(address, source_system=sysid, source_component=compid)
+    if mavutil.mavlink.WIRE_PROTOCOL_VERSION != "2.0":
+        conn.mav = mavlink2.MAVLink(conn, srcSystem=sysid, srcComponent=compid)
+        conn.mav.robust_parsing = conn.robust_parsing
+        conn.WIRE_PROTOCOL_VERSION = "2.0"  # no auto-switch that reloads mavutil's module
+    return conn
 
 
 def free_port(kind: int = socket.SOCK_DGRAM) -> int:
@@ -117,9 +130,7 @@ class Gcs:
     """pymavlink ground station on the fcu's UDP out, with a sim-time clock."""
 
     def __init__(self, port: int, sysid: int = 255) -> None:
-        self.conn = mavutil.mavlink_connection(
-            f"udpin:127.0.0.1:{port}", source_system=sysid, source_component=190
-        )
+        self.conn = mavlink2_connection(f"udpin:127.0.0.1:{port}", sysid)
         self.time_ms = 0
         self.texts: list[str] = []
         self.reached: list[tuple[int, int]] = []  # (seq, time_boot_ms)
@@ -375,8 +386,7 @@ def test_100_item_mission_uploads_complete_over_a_link_dropping_30_percent(stack
     g0.close()
     relay = LossyRelay(relay_port, 0.30)
     try:
-        conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{relay.gcs_port}", source_system=255,
-                                          source_component=190)  # fmt: skip
+        conn = mavlink2_connection(f"udpin:127.0.0.1:{relay.gcs_port}")
         items = [wp(0, _M.MAV_CMD_NAV_WAYPOINT)]
         for i in range(1, 100):
             lat, lon = ne_m_to_lla(5.0 * i, 2.0 * i, HOME[0], HOME[1])

@@ -86,9 +86,11 @@ class Fcu:
         return self.runtime.autopilot
 
     def cycles(self, n: int, frame_us: int = FRAME_US, **frame_kw) -> None:
-        for _ in range(n):
+        for k in range(n):
             self.t_us += frame_us
             self.runtime.run_cycle(frame_at(self.t_us, **frame_kw))
+            if k % 40 == 39:
+                self.drain()  # before the socket's receive buffer overflows and drops frames
         self.drain()
 
     def run_s(self, seconds: float, frame_us: int = FRAME_US, **frame_kw) -> None:

@@ -45,6 +45,11 @@ def register(subparsers: Any) -> None:
     p.add_argument("--preview", metavar="OUT.mp4", help="write annotated frames to a video")
     p.add_argument("--record", metavar="OUT.mcap", help="record gesture events to MCAP")
     p.add_argument("--force", action="store_true", help="overwrite --preview/--record files")
+    p.add_argument(
+        "--geometric",
+        action="store_true",
+        help="count fingers from hull fingertips instead of the fitted model (e.g. drawn hands)",
+    )
     p.add_argument("--arm-by-gesture", action="store_true", help="takeoff gesture also arms")
     p.add_argument(
         "--calibrate",
@@ -111,9 +116,8 @@ def run_command(args: argparse.Namespace) -> int:
             print(
                 f"calibrated: skin model from the palm box, background from {len(bg_frames)} frames"
             )
-        detector = ContourHandDetector(
-            skin, background=background, finger_model=default_finger_model()
-        )
+        finger_model = None if args.geometric else default_finger_model()
+        detector = ContourHandDetector(skin, background=background, finger_model=finger_model)
         policy = GesturePolicy(
             PolicyConfig(
                 mode=ControlMode(args.mode),

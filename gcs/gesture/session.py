@@ -69,6 +69,7 @@ class GestureSession:
         recorder: Any = None,
         clock_s: Callable[[], float] = time.perf_counter,
         track_margin: float = 0.6,
+        image_interval_s: float = 0.5,
     ) -> None:
         self.detector = detector
         self.classifier = classifier
@@ -78,6 +79,10 @@ class GestureSession:
         self.recorder = recorder
         self.clock_s = clock_s
         self.track_margin = track_margin
+        if not image_interval_s > 0:
+            raise ValueError(f"image_interval_s must be > 0 s, got {image_interval_s!r}")
+        self.image_interval_s = image_interval_s  # recorded preview frames: <= 1/this Hz
+        self._next_image_us: int | None = None
         self._roi: BoxXYXY | None = None
         self.streaming = False
 
@@ -115,10 +120,11 @@ class GestureSession:
             self.sender.tick(now)
         latency = self.clock_s() - t0
         result = StepResult(frame, obs, state, output, latency)
+        annotated = annotate(result) if self.preview is not None else None
         if self.preview is not None:
-            self.preview.write(annotate(result))
+            self.preview.write(annotated)
         if self.recorder is not None:
-            self._record(result)
+            self._record(result, annotated)
         return result
 
     def run(self, frames: Iterable[Frame], *, max_frames: int | None = None) -> list[StepResult]:
@@ -149,7 +155,17 @@ class GestureSession:
         )
         return roi if roi[2] - roi[0] >= 32 and roi[3] - roi[1] >= 32 else None
 
-    def _record(self, result: StepResult) -> None:
+    def _record(self, result: StepResult, annotated: np.ndarray | None) -> None:
+        """/gcs/gesture every frame, an /events entry per action, a preview JPEG at <= 2 Hz."""
+        t_us = result.frame.time_us
+        for action in result.output.actions:
+            self.recorder.event(t_us, f"gesture_{action.value}", {"status": result.output.status})
+        if self._next_image_us is None or t_us >= self._next_image_us:
+            self._next_image_us = t_us + round(self.image_interval_s * 1e6)
+            image = annotate(result) if annotated is None else annotated
+            ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 75])
+            if ok:
+                self.recorder.image(t_us, jpeg.tobytes(), "gesture")
         sp = result.output.setpoint
         obs = result.observation
         values = {

@@ -208,12 +208,16 @@ def write_gesture_clip(
     fps: float = 30.0,
     size_wh: tuple[int, int] = (320, 240),
     background_kind: str = "gradient",
+    palm_radius_norm: float = 0.1,
 ) -> int:
     """Render a scripted clip as numbered JPEGs (for `gcs gesture --images DIR`); frame count.
 
     One background and skin tone for the whole clip (a steady camera), so the same frozen
-    background and colour model hold throughout.
+    background and colour model hold throughout. `palm_radius_norm` is the palm radius as a
+    fraction of the frame height.
     """
+    if not 0.02 <= palm_radius_norm <= 0.3:
+        raise ValueError(f"palm_radius_norm must be in 0.02..0.3, got {palm_radius_norm!r}")
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     w, h = size_wh
@@ -230,7 +234,7 @@ def write_gesture_clip(
                 cy = (1.0 + step.offset_norm[1]) * h / 2.0
                 image = render_hand(
                     frame_rng, fingers=step.fingers, size_wh=size_wh, centre_px=(cx, cy),
-                    palm_radius_px=0.1 * h, tilt_rad=step.tilt_rad,
+                    palm_radius_px=palm_radius_norm * h, tilt_rad=step.tilt_rad,
                     background_kind=background_kind, lighting_gain=1.0, tone_bgr=tone,
                 ).image_bgr  # fmt: skip
             cv2.imwrite(str(out / f"frame_{index:05d}.jpg"), image, [cv2.IMWRITE_JPEG_QUALITY, 92])

@@ -47,7 +47,13 @@ def _num(value: Any, where: str) -> float:
         return math.nan
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise PlanError(f"{where}: expected a number, got {value!r}")
-    return float(value)
+    try:
+        out = float(value)
+    except OverflowError:
+        out = math.inf
+    if not math.isfinite(out):  # JSON's non-standard Infinity/NaN or a huge integer
+        raise PlanError(f"{where}: expected a finite number, got {value!r:.40}")
+    return out
 
 
 def _json_num(value: float) -> float | int | None:
@@ -110,6 +116,9 @@ def _fence_items(fence: Any) -> list[PlanItem]:
         return []
     if not isinstance(fence, dict):
         raise PlanError("geoFence must be an object")
+    for key in ("polygons", "circles"):
+        if not isinstance(fence.get(key) or [], list):
+            raise PlanError(f"geoFence.{key} must be a list")
     out: list[PlanItem] = []
     for i, poly in enumerate(fence.get("polygons") or []):
         where = f"geoFence.polygons[{i}]"
@@ -232,7 +241,7 @@ def _fence_json(items: list[PlanItem]) -> dict[str, Any]:
                 }
             )
         elif item.command == CMD_FENCE_RETURN:
-            ret = [item.x, item.y, item.z]
+            ret = [_json_num(v) for v in (item.x, item.y, item.z)]
         i += 1
     out: dict[str, Any] = {"circles": circles, "polygons": polygons, "version": 2}
     if ret is not None:
@@ -256,11 +265,16 @@ def render_plan(plan: PlanSet) -> str:
             "globalPlanAltitudeMode": 1,
             "hoverSpeed": 5,
             "items": [_item_json(it, i + 1) for i, it in enumerate(plan.mission)],
-            "plannedHomePosition": list(plan.home) if plan.home is not None else [0, 0, 0],
+            "plannedHomePosition": (
+                [_json_num(v) for v in plan.home] if plan.home is not None else [0, 0, 0]
+            ),
             "vehicleType": _M.MAV_TYPE_QUADROTOR,
             "version": 2,
         },
-        "rallyPoints": {"points": [[r.x, r.y, r.z] for r in plan.rally], "version": 2},
+        "rallyPoints": {
+            "points": [[_json_num(v) for v in (r.x, r.y, r.z)] for r in plan.rally],
+            "version": 2,
+        },
         "version": 1,
     }
     return json.dumps(doc, indent=4, allow_nan=False) + "\n"

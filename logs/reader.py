@@ -138,15 +138,23 @@ class Recording:
         (inclusive start, exclusive end) and `topics` an optional topic filter."""
         wanted = None if topics is None else set(topics)
         if self._scan is None:
-            with open(self.path, "rb") as f:
-                reader = SeekingReader(f)
-                for _schema, ch, msg in reader.iter_messages(
-                    topics=None if wanted is None else sorted(wanted),
-                    start_time=start,
-                    end_time=end,
-                    log_time_order=True,
-                ):
-                    yield self.channels[ch.id], msg.log_time, msg.data
+            try:
+                with open(self.path, "rb") as f:
+                    reader = SeekingReader(f)
+                    for _schema, ch, msg in reader.iter_messages(
+                        topics=None if wanted is None else sorted(wanted),
+                        start_time=start,
+                        end_time=end,
+                        log_time_order=True,
+                    ):
+                        yield self.channels[ch.id], msg.log_time, msg.data
+            except (RecordingError, OSError):
+                raise
+            except Exception as exc:  # the index is intact but the data behind it is not
+                raise RecordingError(
+                    f"{self.path}: damaged data behind an intact index "
+                    f"({type(exc).__name__}: {exc})"
+                ) from exc
             return
         for log_ns, cid, data in self._scan.messages:
             if start is not None and log_ns < start:

@@ -60,6 +60,7 @@ from fcu.core.status import (
 DEFAULT_DT_S = 1.0 / 400.0
 MIN_DT_S = 0.0005
 MAX_DT_S = 0.02
+HOME_MAX_DIST_FROM_ORIGIN_M = 50_000.0  # ArduPilot's EKF_ORIGIN_MAX_DIST_M (far_from_EKF_origin)
 STATUSTEXT_QUEUE = 64
 FENCE_CHECK_PERIOD_US = 40_000  # 25 Hz, as ArduCopter's fence_check
 FENCE_GIVE_UP_DISTANCE_M = 100.0
@@ -507,6 +508,11 @@ class Autopilot:
             -90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0 and -1000 < alt_amsl_m < 20000
         ):
             return CommandResult.DENIED
+        origin = self.estimator.origin
+        if origin is not None:  # ArduPilot refuses a home far from the EKF origin
+            n_m, e_m = lla_to_ne_m(float(lat_deg), float(lon_deg), origin[0], origin[1])
+            if math.hypot(n_m, e_m) > HOME_MAX_DIST_FROM_ORIGIN_M:
+                return CommandResult.DENIED
         self._home = self._make_home(float(lat_deg), float(lon_deg), float(alt_amsl_m))
         self.ctx.home_ned_m = self._home.pos_ned_m
         self._home_locked = True

@@ -181,7 +181,7 @@ class HilDecoder:
 
     def _truth_msg(self, m: mavlink2.MAVLink_hil_state_quaternion_message) -> None:
         q = tuple(float(x) for x in m.attitude_quaternion)
-        if not _finite(*q):
+        if not _finite(*q, m.rollspeed, m.pitchspeed, m.yawspeed):
             self.counters.rejected += 1
             return
         self._truth = TruthSample(

@@ -92,7 +92,9 @@ class Link:
             out.append(Received(msg, raw, peer))
 
     def _pack(self, msg: mavlink2.MAVLink_message) -> bytes:
-        return msg.pack(self._encoder)
+        raw = msg.pack(self._encoder)
+        self._encoder.seq = (self._encoder.seq + 1) % 256  # pymavlink counts only in send()
+        return raw
 
     def _sent(self, peer: Peer, raw: bytes) -> None:
         self.counters.tx_frames += 1

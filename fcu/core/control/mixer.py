@@ -89,7 +89,12 @@ class Mixer:
             thr, limit_lo = 0.0, True
         elif thr > 1.0:
             thr, limit_hi = 1.0, True
-        rp = [roll * rf[i] + pitch * pf[i] for i in range(4)]
+        rp = [
+            roll * rf[0] + pitch * pf[0],
+            roll * rf[1] + pitch * pf[1],
+            roll * rf[2] + pitch * pf[2],
+            roll * rf[3] + pitch * pf[3],
+        ]
         rp_hi = max(rp)
         rp_lo = min(rp)
         spread = rp_hi - rp_lo
@@ -108,21 +113,26 @@ class Mixer:
             limit_lo = True
         # yaw gets what is left
         y_scale = 1.0
-        for i in range(4):
-            m = thr + rp[i]
-            contrib = yaw * yf[i]
-            if contrib > 0.0:
-                room = 1.0 - m
-                if contrib > room:
-                    y_scale = min(y_scale, max(0.0, room) / contrib)
-            elif contrib < 0.0:
-                room = m
-                if -contrib > room:
-                    y_scale = min(y_scale, max(0.0, room) / -contrib)
+        if yaw != 0.0:
+            for i in range(4):
+                m = thr + rp[i]
+                contrib = yaw * yf[i]
+                if contrib > 0.0:
+                    room = 1.0 - m
+                    if contrib > room:
+                        y_scale = min(y_scale, max(0.0, room) / contrib)
+                elif contrib < 0.0:
+                    room = m
+                    if -contrib > room:
+                        y_scale = min(y_scale, max(0.0, room) / -contrib)
         if y_scale < 1.0:
             limit_yaw = True
         y = yaw * y_scale
-        out = tuple(min(1.0, max(0.0, thr + rp[i] + y * yf[i])) for i in range(4))
-        res = MixerOutput(out, limit_rp, limit_yaw, limit_lo, limit_hi)  # type: ignore[arg-type]
+        out = []
+        for i in range(4):
+            v = thr + rp[i] + y * yf[i]
+            v = v if v > 0.0 else 0.0  # as min(1, max(0, v)), -0.0 and NaN included
+            out.append(v if v < 1.0 else 1.0)
+        res = MixerOutput((out[0], out[1], out[2], out[3]), limit_rp, limit_yaw, limit_lo, limit_hi)  # type: ignore[arg-type]
         self.last = res
         return res

@@ -108,10 +108,15 @@ class MotorOutput:
         if frac <= 0.0:
             return (s.spin_arm, s.spin_arm, s.spin_arm, s.spin_arm)
         inv_lift = 1.0 / self._lift_max
-        span = s.spin_max - s.spin_min
-        out = []
-        for t in thrust_norm:
-            a = thrust_to_actuator(t * inv_lift, s.thrust_expo)
-            cmd = s.spin_min + span * a
-            out.append(s.spin_arm + (cmd - s.spin_arm) * frac)
-        return (out[0], out[1], out[2], out[3])
+        expo = s.thrust_expo
+        spin_arm = s.spin_arm
+        spin_min = s.spin_min
+        span = s.spin_max - spin_min
+        t0, t1, t2, t3 = thrust_norm
+        to_act = thrust_to_actuator
+        return (
+            spin_arm + (spin_min + span * to_act(t0 * inv_lift, expo) - spin_arm) * frac,
+            spin_arm + (spin_min + span * to_act(t1 * inv_lift, expo) - spin_arm) * frac,
+            spin_arm + (spin_min + span * to_act(t2 * inv_lift, expo) - spin_arm) * frac,
+            spin_arm + (spin_min + span * to_act(t3 * inv_lift, expo) - spin_arm) * frac,
+        )

@@ -44,10 +44,17 @@ class Pid:
     """Single-axis PID; pure, one instance per loop axis."""
 
     __slots__ = (
+        "_alpha_d",
+        "_alpha_dt_s",
+        "_alpha_e",
+        "_alpha_t",
         "_d_filt",
         "_d_term",
         "_err_filt",
         "_ff_term",
+        "_filt_d_hz",
+        "_filt_e_hz",
+        "_filt_t_hz",
         "_initialised",
         "_integral",
         "_last_meas",
@@ -57,9 +64,6 @@ class Pid:
         "_p_term",
         "_target_filt",
         "ff",
-        "filt_d_hz",
-        "filt_e_hz",
-        "filt_t_hz",
         "imax",
         "kd",
         "ki",
@@ -81,6 +85,8 @@ class Pid:
         self.kp, self.ki, self.kd, self.ff = kp, ki, kd, ff
         self.imax = imax
         self.filt_t_hz, self.filt_e_hz, self.filt_d_hz = filt_t_hz, filt_e_hz, filt_d_hz
+        self._alpha_dt_s = -1.0  # filter blend factors cached for this dt (recomputed on change)
+        self._alpha_t = self._alpha_e = self._alpha_d = 1.0
         self.reset()
 
     def set_gains(
@@ -99,6 +105,7 @@ class Pid:
         self.kp, self.ki, self.kd, self.ff = kp, ki, kd, ff
         self.imax = imax
         self.filt_t_hz, self.filt_e_hz, self.filt_d_hz = filt_t_hz, filt_e_hz, filt_d_hz
+        self._alpha_dt_s = -1.0
         self._integral = max(-imax, min(imax, self._integral))
 
     def reset(self, integrator: float = 0.0) -> None:
@@ -116,6 +123,34 @@ class Pid:
         self._ff_term = 0.0
         self._limited = False
 
+    # Filter cut-offs (Hz, 0 = off); setting one drops the cached blend factors.
+    @property
+    def filt_t_hz(self) -> float:
+        return self._filt_t_hz
+
+    @filt_t_hz.setter
+    def filt_t_hz(self, hz: float) -> None:
+        self._filt_t_hz = hz
+        self._alpha_dt_s = -1.0
+
+    @property
+    def filt_e_hz(self) -> float:
+        return self._filt_e_hz
+
+    @filt_e_hz.setter
+    def filt_e_hz(self, hz: float) -> None:
+        self._filt_e_hz = hz
+        self._alpha_dt_s = -1.0
+
+    @property
+    def filt_d_hz(self) -> float:
+        return self._filt_d_hz
+
+    @filt_d_hz.setter
+    def filt_d_hz(self, hz: float) -> None:
+        self._filt_d_hz = hz
+        self._alpha_dt_s = -1.0
+
     @property
     def integrator(self) -> float:
         """Current integral term (output units)."""
@@ -125,40 +160,49 @@ class Pid:
         self, target: float, measurement: float, dt_s: float, *, saturated: bool = False
     ) -> float:
         """One step; returns the output. `saturated`: the actuator is at a limit this cycle."""
-        if not (
-            math.isfinite(target)
-            and math.isfinite(measurement)
-            and math.isfinite(dt_s)
-            and dt_s > 0.0
-        ):
+        isfinite = math.isfinite
+        if not (isfinite(target) and isfinite(measurement) and isfinite(dt_s) and dt_s > 0.0):
             return self._last_output
         if not self._initialised:
             self._initialised = True
-            self._target_filt = target
-            self._err_filt = target - measurement
+            target_filt = self._target_filt = target
+            err = self._err_filt = target - measurement
             self._last_meas = measurement
-            self._d_filt = 0.0
+            d_filt = self._d_filt = 0.0
         else:
-            self._target_filt += lowpass_alpha(self.filt_t_hz, dt_s) * (target - self._target_filt)
-            err = self._target_filt - measurement
-            self._err_filt += lowpass_alpha(self.filt_e_hz, dt_s) * (err - self._err_filt)
+            if dt_s != self._alpha_dt_s:  # the loop rate is fixed: recompute only on a change
+                self._alpha_dt_s = dt_s
+                self._alpha_t = lowpass_alpha(self._filt_t_hz, dt_s)
+                self._alpha_e = lowpass_alpha(self._filt_e_hz, dt_s)
+                self._alpha_d = lowpass_alpha(self._filt_d_hz, dt_s)
+            target_filt = self._target_filt
+            target_filt += self._alpha_t * (target - target_filt)
+            self._target_filt = target_filt
+            err = self._err_filt
+            err += self._alpha_e * ((target_filt - measurement) - err)
+            self._err_filt = err
             meas_rate = (measurement - self._last_meas) / dt_s
             self._last_meas = measurement
-            self._d_filt += lowpass_alpha(self.filt_d_hz, dt_s) * (-meas_rate - self._d_filt)
+            d_filt = self._d_filt
+            d_filt += self._alpha_d * (-meas_rate - d_filt)
+            self._d_filt = d_filt
         self._meas = measurement
-        err = self._err_filt
-        if self.ki > 0.0:
-            delta = self.ki * err * dt_s
+        ki = self.ki
+        if ki > 0.0:
+            delta = ki * err * dt_s
+            integral = self._integral
             # only shrink while saturated (AC_PID limit flag)
-            if not saturated or delta * self._integral < 0.0:
-                self._integral = max(-self.imax, min(self.imax, self._integral + delta))
+            if not saturated or delta * integral < 0.0:
+                imax = self.imax
+                integral = max(-imax, min(imax, integral + delta))
+                self._integral = integral
         else:
-            self._integral = 0.0
+            integral = self._integral = 0.0
         self._limited = saturated
-        self._p_term = self.kp * err
-        self._d_term = self.kd * self._d_filt
-        self._ff_term = self.ff * self._target_filt
-        out = self._p_term + self._integral + self._d_term + self._ff_term
+        p_term = self._p_term = self.kp * err
+        d_term = self._d_term = self.kd * d_filt
+        ff_term = self._ff_term = self.ff * target_filt
+        out = p_term + integral + d_term + ff_term
         self._last_output = out
         return out
 

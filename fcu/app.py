@@ -122,29 +122,22 @@ class RecordingTap:
             self._failed(exc)
 
 
-def _plain(value):
-    """Dataclasses/tuples/enums -> JSON-friendly values (for the recorder)."""
-    if hasattr(value, "__dataclass_fields__"):
-        return {k: _plain(getattr(value, k)) for k in value.__dataclass_fields__}
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_plain(v) for v in value]
-    if hasattr(value, "name") and hasattr(value, "value"):  # enums
-        return value.name
-    return value
+def _internals_topics(internals: dict) -> dict[str, object]:
+    """Split Autopilot.internals() into /fcu/<controller> topics: each dataclass or dict value
+    is its own topic, the scalars and tuples together are /fcu/state.
 
-
-def _internals_topics(internals: dict) -> dict[str, dict]:
-    """Split Autopilot.internals() into /fcu/<controller> topics."""
-    out: dict[str, dict] = {}
+    The values are handed over as they are (dataclasses included): the recorder snapshots
+    them to JSON in C (orjson). Converting them here to plain dicts field by field in Python
+    cost several hundred microseconds per call on the flight loop (issue 6 profile).
+    Enum members would be recorded by value; `internals()` gives mode/spool names as str.
+    """
+    out: dict[str, object] = {}
     scalars: dict[str, object] = {}
     for key, value in internals.items():
-        plain = _plain(value)
-        if isinstance(plain, dict):
-            out[key] = plain
+        if isinstance(value, dict) or hasattr(value, "__dataclass_fields__"):
+            out[key] = value
         else:
-            scalars[key] = plain
+            scalars[key] = value
     out["state"] = scalars
     return out
 

@@ -1,18 +1,30 @@
 """FlightRecorder: the one MCAP writer of a quadsitl run, cheap enough for the packet path.
 
 The public calls (`mavlink`, `truth`, ...) only validate and append a small tuple to a
-queue (well under a microsecond for `mavlink`). A shipper thread hands the queue, every
-`ship_interval_s` of wall time, to a `RecordingSink` that does the real work (MCAP records,
+queue (well under a microsecond for `mavlink`; structured values are snapshotted to JSON
+bytes by orjson, a few microseconds). A `RecordingSink` does the real work (MCAP records,
 pymavlink decoding to JSON, Foxglove conversion, zstd) and closes a chunk at least once per
 `flush_interval_s` of wall time, so a SIGKILL loses at most about that much.
 
 Two backends:
 - ``"process"`` (default): the sink runs in a child Python process fed through a pipe, so the
-  decoding and compression use the other core instead of the recording process's GIL. If the
-  recording process is SIGKILLed the child sees end-of-file and still writes a complete file
-  (footer included) from everything it received.
+  decoding and compression use the other core instead of the recording process's GIL. The
+  queue is shipped every `ship_interval_s` by the *calling* thread itself, with one
+  non-blocking pipe write (no second Python thread competing for the GIL with the flight
+  loop; a profile showed that contention, not CPU, costing real-time factor on a loaded
+  machine). A helper thread only ships when the caller has gone quiet. The flight never
+  blocks on the recorder: what the pipe does not take waits in memory, and if the worker
+  falls behind, work is shed in this order, counted in `stats["shed"]` and in the file's
+  ``quadsitl.recorder`` metadata record:
+  1. the worker stops decoding MAVLink to /mavlink/decoded/* (raw frames are still written,
+     byte for byte) while its input backlog exceeds `decode_shed_bytes`;
+  2. this process drops truth, controller, gesture and image records while more than
+     `backlog_limit_bytes` wait unsent. Raw MAVLink frames, events, STATUSTEXT and home are
+     never shed.
+  If the recording process is SIGKILLed the child sees end-of-file and still writes a
+  complete file (footer included) from everything it received.
 - ``"thread"``: the sink runs in the shipper thread of this process (simple, no child, costs
-  GIL time).
+  GIL time; no shedding).
 
 Times are sim time in microseconds (`time_us`); MCAP log_time is
 ``start_epoch_us * 1000 + time_us * 1000`` ns, so the file follows sim time.
@@ -22,9 +34,12 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import errno
+import fcntl
 import math
 import os
 import pickle
+import select
 import struct
 import subprocess
 import sys
@@ -35,7 +50,10 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import orjson
+
 from logs.sink import (
+    DECODE_SHED_BYTES,
     OP_CONTROLLER,
     OP_EVENT,
     OP_FLUSH,
@@ -43,6 +61,7 @@ from logs.sink import (
     OP_HOME,
     OP_IMAGE,
     OP_MAVLINK,
+    OP_SHED,
     OP_STATUSTEXT,
     OP_TRUTH,
     RecordingSink,
@@ -51,6 +70,27 @@ from logs.sink import (
 _DIRECTIONS = frozenset(("rx", "tx"))
 _LEN = struct.Struct("<I")
 _REPLY_TIMEOUT_S = 30.0
+_PIPE_BYTES = 1 << 20  # asked of the kernel for the worker pipe (Linux F_SETPIPE_SZ)
+_F_SETPIPE_SZ = 1031
+BACKLOG_LIMIT_BYTES = 16 << 20  # unsent bytes beyond which truth/controller/... are dropped
+#: Operations the recording process may drop when the worker is far behind, by name.
+SHEDDABLE = {OP_TRUTH: "truth", OP_CONTROLLER: "controller", OP_GESTURE: "gesture",
+             OP_IMAGE: "image"}  # fmt: skip
+_JSON_OPTS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
+
+
+def shed_batch(batch: list[tuple], shed: dict[str, int]) -> list[tuple]:
+    """The operations of `batch` that are kept when the worker is far behind; the dropped
+    ones (truth, controller, gesture, image: see `SHEDDABLE`) are counted into `shed` by kind.
+    Raw MAVLink frames, events, STATUSTEXT and home are always kept, in order."""
+    kept = []
+    for op in batch:
+        kind = SHEDDABLE.get(op[0])
+        if kind is None:
+            kept.append(op)
+        else:
+            shed[kind] = shed.get(kind, 0) + 1
+    return kept
 
 
 class RecorderError(RuntimeError):
@@ -77,12 +117,16 @@ def _plain(value: Any) -> Any:
     raise TypeError(f"cannot record value of type {type(value).__name__}: {value!r}")
 
 
-def _mapping(values: Any, what: str) -> dict[str, Any]:
-    if hasattr(values, "__dataclass_fields__"):
-        return _plain(values)
-    if not isinstance(values, Mapping):
+def _mapping(values: Any, what: str) -> bytes:
+    """Snapshot a mapping (or dataclass) to compact JSON bytes, now: later changes to `values`
+    are not recorded. orjson does it in C (numpy arrays, dataclasses, tuples included); values
+    it does not take (bytes, non-contiguous arrays, ...) go through `_plain` first."""
+    if not (isinstance(values, Mapping) or hasattr(values, "__dataclass_fields__")):
         raise TypeError(f"{what} must be a mapping, got {type(values).__name__}")
-    return _plain(values)
+    try:
+        return orjson.dumps(values, option=_JSON_OPTS)
+    except TypeError:  # orjson.JSONEncodeError
+        return orjson.dumps(_plain(values), option=_JSON_OPTS)
 
 
 def _check_time(time_us: Any) -> int:
@@ -100,8 +144,10 @@ def _check_time(time_us: Any) -> int:
 class FlightRecorder:
     """Records one run to one MCAP file. Thread-safe; use as a context manager or `close()`.
 
-    `stats` (dict): messages per topic, decode errors, bytes; live for the thread backend,
-    refreshed at each `flush()`/`close()` for the process backend.
+    `stats` (dict): messages per topic, decode errors, bytes, `shed` (what load shedding left
+    out, by kind: ``decoded_frames``, ``truth``, ``controller``, ...) and ``unsent_bytes``;
+    live for the thread backend, refreshed at each `flush()`/`close()` for the process backend
+    (this process's own shed counts and ``unsent_bytes`` are always live).
     """
 
     def __init__(
@@ -113,11 +159,19 @@ class FlightRecorder:
         metadata: dict[str, str] | None = None,
         backend: str = "process",
         ship_interval_s: float = 0.05,
+        decode_shed_bytes: int = DECODE_SHED_BYTES,
+        backlog_limit_bytes: int = BACKLOG_LIMIT_BYTES,
     ) -> None:
         if not (isinstance(flush_interval_s, int | float) and 0 < flush_interval_s <= 1.0):
             raise ValueError(f"flush_interval_s must be in (0, 1] s, got {flush_interval_s!r}")
         if backend not in ("process", "thread"):
             raise ValueError(f"backend must be 'process' or 'thread', got {backend!r}")
+        for name, value in (
+            ("decode_shed_bytes", decode_shed_bytes),
+            ("backlog_limit_bytes", backlog_limit_bytes),
+        ):
+            if type(value) is not int or value <= 0:
+                raise ValueError(f"{name} must be a positive number of bytes, got {value!r}")
         start_epoch_us = _check_time(start_epoch_us)
         self.path = Path(path)
         if self.path.is_dir():
@@ -140,11 +194,19 @@ class FlightRecorder:
         }
         self._sink: RecordingSink | None = None
         self._proc: subprocess.Popen[bytes] | None = None
+        self._out: collections.deque[bytes | memoryview] = collections.deque()  # unsent frames
+        self._out_bytes = 0  # their total size
+        self._backlog_limit_bytes = backlog_limit_bytes
+        self._shed: dict[str, int] = {}  # ops dropped here (SHEDDABLE kinds), cumulative
+        self._shed_sent = 0  # sum of _shed last told to the worker
+        self._next_ship = 0.0  # monotonic time the caller ships inline next (process backend)
+        self._last_ship = time.monotonic()
         config = {
             "path": os.fspath(self.path),
             "start_epoch_us": start_epoch_us,
             "metadata": dict(metadata or {}),
             "flush_interval_s": self.flush_interval_s,
+            "decode_shed_bytes": decode_shed_bytes,
         }
         if backend == "thread":
             self._sink = RecordingSink(self.path, start_epoch_us=start_epoch_us, metadata=metadata)
@@ -196,6 +258,8 @@ class FlightRecorder:
         if self._closed:
             raise RecorderError("recorder is closed")
         self._queue.append((OP_MAVLINK, time_us, link, direction, peer, raw))
+        if self._proc is not None and time.monotonic() >= self._next_ship:
+            self._ship_inline()
 
     def _check_link(self, link: str, direction: str) -> None:
         if direction not in _DIRECTIONS:
@@ -209,6 +273,8 @@ class FlightRecorder:
         if self._closed:
             raise RecorderError("recorder is closed")
         self._queue.append(op)
+        if self._proc is not None and time.monotonic() >= self._next_ship:
+            self._ship_inline()
 
     def set_home(self, lat_deg: float, lon_deg: float, alt_m: float) -> None:
         """Home (WGS-84 deg, m AMSL) that NED truth positions are offsets from (for the map)."""
@@ -270,27 +336,64 @@ class FlightRecorder:
         """Hand everything queued to the sink; flush if due (or forced). Caller holds lock."""
         if self._error is not None:
             self._queue.clear()
+            self._out.clear()
+            self._out_bytes = 0
             return
-        batch = self._drain()
         now = time.monotonic()
         flush = force_flush or now - self._last_flush >= self.flush_interval_s
         try:
             if self._sink is not None:
+                batch = self._drain()
                 if batch:
                     self._sink.apply(batch)
                 if flush:
                     self._sink.flush()
                     self._stats = self._sink.stats()
             else:
-                if batch:
-                    self._send(batch)
+                self._pump(now)
                 if force_flush:
-                    self._send([(OP_FLUSH,)])
+                    self._frame([(OP_FLUSH,)])
+                    self._write_all()
                     self._stats = self._reply()
             if flush:
                 self._last_flush = now
         except BaseException as exc:  # keep the flight going; report at flush/close
             self._error = exc
+
+    def _pump(self, now: float) -> None:
+        """Pickle the queue onto the outgoing buffer and give the pipe what it takes now,
+        without blocking; shed `SHEDDABLE` ops while the backlog is over its limit. Lock held."""
+        self._next_ship = now + self._ship_interval_s
+        self._last_ship = now
+        batch = self._drain()
+        if batch and self._out_bytes > self._backlog_limit_bytes:
+            batch = shed_batch(batch, self._shed)
+        total_shed = sum(self._shed.values())
+        if total_shed != self._shed_sent:
+            batch.append((OP_SHED, dict(self._shed)))
+            self._shed_sent = total_shed
+        if batch:
+            self._frame(batch)
+        self._write_some()
+
+    def _ship_inline(self) -> None:
+        """Ship from the caller's thread (process backend): never waits for the lock."""
+        if not self._lock.acquire(blocking=False):
+            return
+        try:
+            if self._closed:
+                return
+            if self._error is not None:
+                self._queue.clear()
+                self._out.clear()
+                self._out_bytes = 0
+                return
+            try:
+                self._pump(time.monotonic())
+            except BaseException as exc:  # keep the flight going; report at flush/close
+                self._error = exc
+        finally:
+            self._lock.release()
 
     def _ship_loop(self) -> None:
         while not self._closed:
@@ -299,8 +402,16 @@ class FlightRecorder:
             if self._closed:
                 break
             with self._lock:
-                if not self._closed:
+                if self._closed:
+                    break
+                if self._sink is not None or self._error is not None:
                     self._ship(force_flush=False)
+                elif time.monotonic() - self._last_ship >= 2 * self._ship_interval_s or self._out:
+                    # the caller went quiet (or the pipe was full): ship for it
+                    try:
+                        self._pump(time.monotonic())
+                    except BaseException as exc:
+                        self._error = exc
 
     def flush(self) -> None:
         """Write everything recorded so far through to the file (a chunk boundary)."""
@@ -315,7 +426,14 @@ class FlightRecorder:
         with self._lock:
             if self._closed:
                 return
-            self._ship(force_flush=False)
+            if self._sink is not None:
+                self._ship(force_flush=False)
+            elif self._error is None:
+                try:
+                    self._pump(time.monotonic())
+                    self._write_all()
+                except BaseException as exc:
+                    self._error = exc
             self._closed = True
             self._wake.set()
             try:
@@ -350,6 +468,10 @@ class FlightRecorder:
         """Messages written per topic, decode errors, bytes (see class docstring)."""
         out = dict(self._stats)
         out["queued"] = len(self._queue)
+        out["unsent_bytes"] = self._out_bytes
+        shed = dict(out.get("shed", {}))
+        shed.update(self._shed)  # this process's counts are live; the worker's at flush
+        out["shed"] = shed
         return out
 
     # -- worker process -----------------------------------------------------------------
@@ -369,16 +491,52 @@ class FlightRecorder:
         assert proc.stdin is not None
         proc.stdin.write(_LEN.pack(len(blob)) + blob)
         proc.stdin.flush()
+        fd = proc.stdin.fileno()
+        with contextlib.suppress(OSError):  # a bigger pipe rides out worker hiccups
+            fcntl.fcntl(fd, _F_SETPIPE_SZ, _PIPE_BYTES)
+        os.set_blocking(fd, False)  # from here on written with os.write, never blocking
         return proc
 
-    def _send(self, ops: list[tuple]) -> None:
-        assert self._proc is not None and self._proc.stdin is not None
+    def _frame(self, ops: list[tuple]) -> None:
         blob = pickle.dumps(ops, protocol=pickle.HIGHEST_PROTOCOL)
-        try:
-            self._proc.stdin.write(_LEN.pack(len(blob)) + blob)
-            self._proc.stdin.flush()
-        except (BrokenPipeError, OSError) as exc:
-            raise RecorderError(f"recorder worker exited (code {self._proc.poll()})") from exc
+        frame = _LEN.pack(len(blob)) + blob
+        self._out.append(frame)
+        self._out_bytes += len(frame)
+
+    def _write_some(self) -> bool:
+        """Write what the pipe takes without blocking; True when nothing is left unsent.
+        Unsent frames are a queue of buffers, so a large backlog costs no copying per write."""
+        assert self._proc is not None and self._proc.stdin is not None
+        out = self._out
+        fd = self._proc.stdin.fileno()
+        while out:
+            head = out[0]
+            try:
+                n = os.write(fd, head)
+            except BlockingIOError:
+                return False
+            except InterruptedError:
+                continue
+            except OSError as exc:
+                if exc.errno == errno.EAGAIN:
+                    return False
+                raise RecorderError(f"recorder worker exited (code {self._proc.poll()})") from exc
+            self._out_bytes -= n
+            if n == len(head):
+                out.popleft()
+            else:
+                out[0] = memoryview(head)[n:]
+        return True
+
+    def _write_all(self, timeout_s: float = _REPLY_TIMEOUT_S) -> None:
+        """Write everything unsent, waiting for the worker (flush/close only, never per frame)."""
+        assert self._proc is not None and self._proc.stdin is not None
+        deadline = time.monotonic() + timeout_s
+        while not self._write_some():
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise RecorderError(f"recorder worker took no data for {timeout_s:.0f} s")
+            select.select([], [self._proc.stdin.fileno()], [], min(left, 1.0))
 
     def _reply(self) -> dict[str, Any]:
         assert self._proc is not None and self._proc.stdout is not None

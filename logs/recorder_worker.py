@@ -5,20 +5,26 @@ dict, every next one a list of operations (`logs.sink.OP_*`). `OP_FLUSH` and `OP
 answered on stdout with one frame holding the stats dict. The chunk is closed at least once
 per ``flush_interval_s`` of wall time while data arrives. At end of input (parent closed the
 pipe, or died) the file is finished with its summary and footer.
+
+Load shedding: while more than ``decode_shed_bytes`` of input wait (in the pipe and read but
+not yet applied), the worker is behind the flight, and a batch's MAVLink frames are written
+raw only, without their /mavlink/decoded/* JSON (counted in the stats' ``shed``).
 """
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import os
 import pickle
 import select
 import signal
 import struct
 import sys
+import termios
 import time
 
-from logs.sink import OP_FLUSH, OP_STATS, RecordingSink
+from logs.sink import DECODE_SHED_BYTES, OP_FLUSH, OP_STATS, RecordingSink
 
 _LEN = struct.Struct("<I")
 
@@ -40,6 +46,14 @@ class _FrameReader:
             out.append(bytes(self.buf[_LEN.size : _LEN.size + n]))
             del self.buf[: _LEN.size + n]
         return out
+
+    def waiting_bytes(self) -> int:
+        """Input received but not yet taken as frames: in the pipe plus in the buffer."""
+        try:
+            n = struct.unpack("i", fcntl.ioctl(self.fd, termios.FIONREAD, b"\0\0\0\0"))[0]
+        except OSError:
+            n = 0
+        return n + len(self.buf)
 
     def fill(self, timeout_s: float | None) -> None:
         ready, _, _ = select.select([self.fd], [], [], timeout_s)
@@ -76,16 +90,18 @@ def main() -> int:
         config["path"], start_epoch_us=config["start_epoch_us"], metadata=config.get("metadata")
     )
     interval = float(config.get("flush_interval_s", 1.0))
+    shed_bytes = int(config.get("decode_shed_bytes", DECODE_SHED_BYTES))
     last_flush = time.monotonic()
     dirty = False
     try:
         while True:
-            for blob in pending:
+            for i, blob in enumerate(pending):
                 ops = pickle.loads(blob)
                 control = [op for op in ops if op[0] in (OP_FLUSH, OP_STATS)]
                 data = [op for op in ops if op[0] not in (OP_FLUSH, OP_STATS)] if control else ops
                 if data:
-                    sink.apply(data)
+                    backlog = reader.waiting_bytes() + sum(len(b) for b in pending[i + 1 :])
+                    sink.apply(data, decode=backlog <= shed_bytes)
                     dirty = True
                 for op in control:
                     if op[0] == OP_FLUSH:

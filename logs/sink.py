@@ -34,6 +34,12 @@ OP_IMAGE = 6  # (OP, time_us, data, frame_id, fmt)
 OP_HOME = 7  # (OP, lat_deg, lon_deg, alt_m)
 OP_FLUSH = 8  # (OP,)  worker protocol only
 OP_STATS = 9  # (OP,)  worker protocol only
+OP_SHED = 10  # (OP, {kind: count})  what the recording process shed (cumulative totals)
+
+#: Worker input backlog (bytes) beyond which it writes MAVLink raw only (see recorder_worker).
+DECODE_SHED_BYTES = 1 << 20
+#: Metadata record holding what the recorder shed to keep up (written at close).
+SHED_METADATA = "quadsitl.recorder"
 
 #: Message encoding of raw MAVLink channels (schemaless: data is the exact frame bytes).
 RAW_ENCODING = "mavlink"
@@ -117,6 +123,8 @@ class RecordingSink:
         self.decode_errors = 0
         self.op_errors = 0
         self.last_op_error = ""
+        self.shed_decoded = 0  # raw frames written without their /mavlink/decoded/* JSON
+        self.shed_upstream: dict[str, int] = {}  # ops the recording process dropped (OP_SHED)
         self._closed = False
 
     # -- registration -------------------------------------------------------------------
@@ -160,15 +168,39 @@ class RecordingSink:
         self.counts[topic] += 1
 
     # -- operations ---------------------------------------------------------------------
-    def apply(self, ops: Iterable[tuple]) -> None:
+    def apply(self, ops: Iterable[tuple], *, decode: bool = True) -> None:
         """Write a batch of operations, in order. One bad operation never stops the recording:
-        it is counted in `op_errors` (reason in `last_op_error`) and the rest is written."""
+        it is counted in `op_errors` (reason in `last_op_error`) and the rest is written.
+
+        ``decode=False`` is the load-shedding mode of a sink that has fallen behind: MAVLink
+        frames are still written raw, byte for byte, but not decoded to /mavlink/decoded/*
+        (the costly part); each such frame is counted in `shed_decoded`.
+        """
         for op in ops:
             try:
-                self._apply_one(op)
+                if not decode and op[0] == OP_MAVLINK:
+                    self._mavlink_raw(*op[1:])
+                    self.shed_decoded += 1
+                else:
+                    self._apply_one(op)
             except Exception as exc:
                 self.op_errors += 1
                 self.last_op_error = f"{type(exc).__name__}: {exc}"
+
+    def _json_value(
+        self, topic: str, schema_name: str, log_ns: int, values: Mapping[str, Any] | bytes
+    ) -> None:
+        """A JSON message whose schema is inferred from its first value; `values` may arrive
+        already encoded (bytes from the recorder's snapshot), then it is written as is."""
+        cid = self._json_channels.get(topic)
+        if cid is None:
+            sample = orjson.loads(values) if isinstance(values, bytes) else values
+            if not isinstance(sample, Mapping):
+                raise TypeError(f"{topic}: values must be a JSON object")
+            cid = self._json_channel(topic, schema_name, _infer_schema(schema_name, sample))
+        data = values if isinstance(values, bytes) else dumps(values)
+        self._writer.add_message(cid, log_ns, data, log_ns)
+        self.counts[topic] += 1
 
     def _apply_one(self, op: tuple) -> None:
         code = op[0]
@@ -178,17 +210,12 @@ class RecordingSink:
             self._truth(op[1], op[2])
         elif code == OP_CONTROLLER:
             name = op[2]
-            self._write_json(
-                f"/fcu/{name}",
-                f"quadsitl.fcu.{name}",
-                None
-                if f"/fcu/{name}" in self._json_channels
-                else _infer_schema(f"quadsitl.fcu.{name}", op[3]),
-                self._log_ns(op[1]),
-                op[3],
-            )
+            self._json_value(f"/fcu/{name}", f"quadsitl.fcu.{name}", self._log_ns(op[1]), op[3])
+        elif code == OP_SHED:
+            self.shed_upstream = {str(k): int(v) for k, v in op[1].items()}
         elif code == OP_EVENT:
-            value = {"kind": op[2], **op[3]}
+            extra = orjson.loads(op[3]) if isinstance(op[3], bytes) else op[3]
+            value = {"kind": op[2], **extra}
             self._write_json("/events", "quadsitl.Event", _EVENT_SCHEMA, self._log_ns(op[1]), value)
         elif code == OP_STATUSTEXT:
             log_ns = self._log_ns(op[1])
@@ -197,15 +224,7 @@ class RecordingSink:
             )
             self._write_json("/log", "foxglove.Log", None, log_ns, msg)
         elif code == OP_GESTURE:
-            self._write_json(
-                "/gcs/gesture",
-                "quadsitl.Gesture",
-                None
-                if "/gcs/gesture" in self._json_channels
-                else _infer_schema("quadsitl.Gesture", op[2]),
-                self._log_ns(op[1]),
-                op[2],
-            )
+            self._json_value("/gcs/gesture", "quadsitl.Gesture", self._log_ns(op[1]), op[2])
         elif code == OP_IMAGE:
             log_ns = self._log_ns(op[1])
             msg = fox.compressed_image(fox.time_ns_to_stamp(log_ns), op[3], op[2], op[4])
@@ -226,10 +245,14 @@ class RecordingSink:
     def _log_ns(self, time_us: int) -> int:
         return self.start_epoch_ns + time_us * 1000
 
-    def _mavlink(self, time_us: int, link: str, direction: str, peer: str, raw: bytes) -> None:
+    def _mavlink_raw(self, time_us: int, link: str, direction: str, peer: str, raw: bytes) -> int:
         log_ns = self.start_epoch_ns + time_us * 1000
         topic = f"/mavlink/{link}/{direction}"
         self._write(self._raw_channel(link, direction, peer), topic, log_ns, raw)
+        return log_ns
+
+    def _mavlink(self, time_us: int, link: str, direction: str, peer: str, raw: bytes) -> None:
+        log_ns = self._mavlink_raw(time_us, link, direction, peer, raw)
         try:
             name, fields = self._decoder.decode(raw)
         except FrameDecodeError:
@@ -250,17 +273,11 @@ class RecordingSink:
             cid = self._json_channel(topic, f"mavlink.{name}", schema)
         self._write(cid, topic, log_ns, dumps(fields))
 
-    def _truth(self, time_us: int, values: Mapping[str, Any]) -> None:
+    def _truth(self, time_us: int, values: Mapping[str, Any] | bytes) -> None:
         log_ns = self._log_ns(time_us)
-        self._write_json(
-            "/sim/truth",
-            "quadsitl.SimTruth",
-            None
-            if "/sim/truth" in self._json_channels
-            else _infer_schema("quadsitl.SimTruth", values),
-            log_ns,
-            values,
-        )
+        self._json_value("/sim/truth", "quadsitl.SimTruth", log_ns, values)
+        if isinstance(values, bytes):
+            values = orjson.loads(values)
         pos = values.get("pos_ned_m")
         q = values.get("q_wxyz")
         if pos is None or q is None:
@@ -313,9 +330,14 @@ class RecordingSink:
         if self._closed:
             return
         self._closed = True
+        self._writer.add_metadata(SHED_METADATA, {k: str(v) for k, v in self.shed().items()})
         self._writer.finish()
         self._stream.flush()
         self._stream.close()
+
+    def shed(self) -> dict[str, int]:
+        """What was shed to keep up: raw frames left undecoded here, ops dropped upstream."""
+        return {"decoded_frames": self.shed_decoded, **self.shed_upstream}
 
     def stats(self) -> dict[str, Any]:
         """Messages written per topic, decode errors and bytes written so far."""
@@ -330,6 +352,7 @@ class RecordingSink:
             "op_errors": self.op_errors,
             "last_op_error": self.last_op_error,
             "bytes": int(size),
+            "shed": self.shed(),
             "path": os.fspath(self.path),
         }
 

@@ -61,3 +61,44 @@ def test_sink_cost_breakdown(tmp_path):
         f"\n[sink] raw + pymavlink decode + JSON + MCAP + zstd: {dt / N * 1e6:.1f} us/frame "
         f"({N / dt:,.0f} frames/s on one core)"
     )
+
+
+@pytest.mark.bench
+def test_recorder_cost_per_fcu_cycle_on_the_flight_thread(tmp_path):
+    """What one fcu cycle's recording costs the flight thread (issue 6): 4 frames + a sim
+    truth record every cycle, controller internals every 8th (50 Hz of a 400 Hz loop)."""
+    from fcu.app import _internals_topics
+    from fcu.core.autopilot import Autopilot
+    from fcu.core.params import ParameterStore
+    from fcu.link.hil import TRUTH_GROUPS, decode_truth_array
+
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    raws = [
+        bytes(mavlink.MAVLink_attitude_message(i, 0.1, 0.2, 0.3, 0, 0, 0).pack(mav))
+        for i in range(4)
+    ]
+    autopilot = Autopilot(ParameterStore(None), frame="X")
+    truth_array = [0.0] * sum(size for _name, size in TRUTH_GROUPS)
+    rec = FlightRecorder(tmp_path / "cycle.mcap", start_epoch_us=0)
+    time.sleep(0.5)  # worker start-up
+    n, worst_s = 4000, 0.0
+    cpu0 = time.thread_time()
+    for c in range(n):
+        t0 = time.perf_counter()
+        t_us = c * 2500
+        for raw in raws:
+            rec.mavlink(t_us, "hil", "rx", "127.0.0.1:4560", bytearray(raw))  # fresh objects
+        rec.truth(t_us, decode_truth_array(truth_array))
+        if c % 8 == 0:
+            for name, values in _internals_topics(autopilot.internals()).items():
+                rec.controller(t_us, name, values)
+        worst_s = max(worst_s, time.perf_counter() - t0)
+        time.sleep(0.0005)  # the rest of the cycle, GIL released (as in select())
+    cpu_s = time.thread_time() - cpu0
+    rec.close()
+    assert rec.stats["messages"]["/mavlink/hil/rx"] == 4 * n
+    print(
+        f"\n[fcu cycle] recording on the flight thread: {cpu_s / n * 1e6:.0f} us CPU/cycle "
+        f"(incl. internals() and truth decode), worst cycle {worst_s * 1e3:.2f} ms; "
+        f"shed {rec.stats['shed']}"
+    )

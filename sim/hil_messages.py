@@ -357,6 +357,15 @@ class HilDecoder:
         self._mav = mavlink2.MAVLink(None)
         self._mav.robust_parsing = True
 
+    @property
+    def pending_bytes(self) -> int:
+        """Bytes held by the parser that do not yet make a whole frame (0 between frames).
+
+        A corrupt frame start with a large length byte holds the frames after it here, as its
+        payload, until that many bytes arrived; no drop is counted until then.
+        """
+        return self._mav.buf_len()
+
     def _drop(self, reason: str, detail: str) -> None:
         if self.counters.drop(reason) and self._warn is not None:
             self._warn(reason, detail)

@@ -179,16 +179,19 @@ class HilSession:
         return b"".join(out)
 
     def answer_may_be_lost(self) -> bool:
-        """True while waiting for an answer and corrupt input arrived since the last step.
+        """True while waiting for an answer and corrupt input may have swallowed it.
 
         A corrupt frame start can swallow the bytes of the answer after it (MAVLink resyncs only
-        at the next frame), which would stall lockstep forever.
+        at the next frame), which would stall lockstep forever. Two signs: a drop counted since
+        the last sensor was sent, or a partial frame pending in the decoder — a bogus length
+        byte holds the answer as its payload and counts no drop until that many bytes arrived,
+        which an autopilot that only answers sensors never sends. On a clean link a partial
+        frame is pending only between two TCP reads, so the server, which re-sends only after
+        this stayed True for `lockstep_resend_s` of wall time, does not re-send there.
         """
-        return (
-            self.lockstep
-            and self.awaiting_answer
-            and self.counters.total_dropped() > self._drops_at_step
-        )
+        if not (self.lockstep and self.awaiting_answer):
+            return False
+        return self.counters.total_dropped() > self._drops_at_step or self.decoder.pending_bytes > 0
 
     def resend_sensor(self) -> bytes:
         """The last HIL_SENSOR again (same time_usec), to ask for a lost answer; counted."""

@@ -2,11 +2,17 @@
 
 Names follow ArduPilot's SITL parameters where one exists (SIM_WIND_SPD, SIM_GPS_DISABLE, ...);
 the paper's disturbance vector W (eq. 8-9) is SIM_DIST_FX/FY/FZ (N, body FRD) and
-SIM_DIST_MX/MY/MZ (N m, body FRD). Units are the wire units ArduPilot uses (deg, deg/s, mGauss,
-ms); the sim converts them to SI when it applies them. One declaration per parameter, never
-renamed (new ones are appended, so PARAM indices never move). SIM_STOP_AT pauses the world
-at an exact sim time (see `sim.world`). A PARAM_SET outside [min, max] is clamped; a non-finite
-value is refused (the reply carries the unchanged value).
+SIM_DIST_MX/MY/MZ (N m, body FRD). Their ranges are what a real disturbance rig (tether pull,
+pulley and weight, fan) can put on a multirotor up to the heaviest stock airframe (2.5 kg):
++-50 N is twice that airframe's weight, about the drag of a 30 m/s gust on a 0.1 m^2 frame;
++-5 N m is that force at a 0.1 m lever, several times the roll authority of such a vehicle.
+Small airframes can still be spun past the physical rate limit at these values (5 N m on a
+crazyflie is ~3e5 rad/s^2); `sim.world` then resets the vehicle instead of dying.
+Units are the wire units ArduPilot uses (deg, deg/s, mGauss, ms); the sim converts them to SI
+when it applies them. One declaration per parameter, never renamed (new ones are appended, so
+PARAM indices never move). SIM_STOP_AT pauses the world at an exact sim time (see `sim.world`).
+A PARAM_SET outside [min, max] is clamped; a non-finite value is refused (the reply carries
+the unchanged value).
 """
 
 from __future__ import annotations
@@ -17,6 +23,9 @@ from dataclasses import dataclass
 #: Largest SIM_STOP_AT: the wire carries it as float32, whose resolution (one ulp) stays below
 #: one 400 Hz step (2500 µs) up to 32768 s; `sim.world.stop_step_for` snaps within half an ulp.
 STOP_AT_MAX_S = 32768.0
+#: Largest |SIM_DIST_F*|, N, and |SIM_DIST_M*|, N m: what a disturbance rig can do (module doc).
+DIST_FORCE_MAX_N = 50.0
+DIST_MOMENT_MAX_NM = 5.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -43,12 +52,54 @@ SIM_PARAM_SPECS: tuple[SimParamSpec, ...] = (
     SimParamSpec("SIM_BARO_RND", 0.1, 0.0, 10.0, "m", "barometer noise sigma as altitude"),
     SimParamSpec("SIM_MAG_RND", 3.0, 0.0, 1000.0, "mGauss", "magnetometer white noise sigma"),
     SimParamSpec("SIM_SPEEDUP", 1.0, 0.0, 1000.0, "", "real-time factor, 0 = as fast as possible"),
-    SimParamSpec("SIM_DIST_FX", 0.0, -1000.0, 1000.0, "N", "disturbance force W, body forward"),
-    SimParamSpec("SIM_DIST_FY", 0.0, -1000.0, 1000.0, "N", "disturbance force W, body right"),
-    SimParamSpec("SIM_DIST_FZ", 0.0, -1000.0, 1000.0, "N", "disturbance force W, body down"),
-    SimParamSpec("SIM_DIST_MX", 0.0, -100.0, 100.0, "N.m", "disturbance moment W, roll"),
-    SimParamSpec("SIM_DIST_MY", 0.0, -100.0, 100.0, "N.m", "disturbance moment W, pitch"),
-    SimParamSpec("SIM_DIST_MZ", 0.0, -100.0, 100.0, "N.m", "disturbance moment W, yaw"),
+    SimParamSpec(
+        "SIM_DIST_FX",
+        0.0,
+        -DIST_FORCE_MAX_N,
+        DIST_FORCE_MAX_N,
+        "N",
+        "disturbance force W, body forward",
+    ),
+    SimParamSpec(
+        "SIM_DIST_FY",
+        0.0,
+        -DIST_FORCE_MAX_N,
+        DIST_FORCE_MAX_N,
+        "N",
+        "disturbance force W, body right",
+    ),
+    SimParamSpec(
+        "SIM_DIST_FZ",
+        0.0,
+        -DIST_FORCE_MAX_N,
+        DIST_FORCE_MAX_N,
+        "N",
+        "disturbance force W, body down",
+    ),
+    SimParamSpec(
+        "SIM_DIST_MX",
+        0.0,
+        -DIST_MOMENT_MAX_NM,
+        DIST_MOMENT_MAX_NM,
+        "N.m",
+        "disturbance moment W, roll",
+    ),
+    SimParamSpec(
+        "SIM_DIST_MY",
+        0.0,
+        -DIST_MOMENT_MAX_NM,
+        DIST_MOMENT_MAX_NM,
+        "N.m",
+        "disturbance moment W, pitch",
+    ),
+    SimParamSpec(
+        "SIM_DIST_MZ",
+        0.0,
+        -DIST_MOMENT_MAX_NM,
+        DIST_MOMENT_MAX_NM,
+        "N.m",
+        "disturbance moment W, yaw",
+    ),
     SimParamSpec(
         "SIM_STOP_AT", 0.0, 0.0, STOP_AT_MAX_S, "s", "hold the world at this sim time, 0 = never"
     ),

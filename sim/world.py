@@ -13,11 +13,18 @@ Stop-at (SIM_STOP_AT, `sim serve --stop-at S`): pause the world like Gazebo's pa
 sim time. The step that reaches the stop time is taken; after it `held` is True and the HIL
 server takes no further step (and sends no HIL_SENSOR) until SIM_STOP_AT is set to a later time
 or to 0, while it keeps answering PARAM_* — so a test can deliver commands at exact sim times.
+
+Divergence guard: a physics step that leaves a non-finite state, or a body rate beyond
+`BODY_RATE_LIMIT_RAD_S`, would otherwise feed NaN to the sensors and encoders and kill the sim.
+Instead the world resets the vehicle to spawn (sim time keeps running, so lockstep goes on),
+counts it in `divergences`, and reports the first one through `on_divergence` (the CLI's default
+writes one line to stderr). The check runs before the sensors sample, so no NaN ever reaches them.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Sequence
 from dataclasses import replace
 from typing import Protocol
@@ -49,6 +56,47 @@ class VehicleModelLike(Protocol):
     def reset(
         self, spawn_alt_m: float = 0.0, *, motor_omega_rad_s: Sequence[float] | None = None
     ) -> None: ...
+
+
+#: Body rate beyond which the physics is taken to have diverged, rad/s (~11 500 deg/s).
+#: Why this value: racing quads peak near 35 rad/s (2000 deg/s, where IMU gyros saturate);
+#: 200 rad/s is far beyond any multirotor airframe yet well before RK4 at 1 kHz goes unstable
+#: on the stiffest stock airframe (crazyflie), so a legitimate flight never trips it.
+BODY_RATE_LIMIT_RAD_S = 200.0
+
+
+def report_divergence_to_stderr(time_us: int, count: int) -> None:
+    """Default `on_divergence`: one stderr line for the first divergence (later ones counted)."""
+    if count == 1:
+        print(
+            f"sim: physics diverged at t={time_us * 1e-6:.4f} s; vehicle reset to spawn",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
+def state_diverged(state: Truth) -> bool:
+    """True if `state` holds a non-finite number or a body rate beyond the physical limit."""
+    buf = getattr(state, "buf", None)
+    if buf is not None:
+        finite = bool(np.isfinite(buf).all())
+    else:
+        finite = all(
+            bool(np.isfinite(np.asarray(getattr(state, name), dtype=float)).all())
+            for name in (
+                "pos_ned_m",
+                "vel_ned_m_s",
+                "q_wxyz",
+                "omega_frd_rad_s",
+                "motor_omega_rad_s",
+                "battery_voltage_v",
+                "battery_current_a",
+            )
+        )
+    if not finite:
+        return True
+    omega = state.omega_frd_rad_s
+    return float(np.dot(omega, omega)) > BODY_RATE_LIMIT_RAD_S**2
 
 
 def substeps_per_step(physics_rate_hz: float, step_us: int) -> int:
@@ -87,6 +135,8 @@ class SimWorld:
 
     `apply_wind(params)` is called whenever a SIM_WIND_* parameter changes (the CLI binds it to
     the physics' `set_wind`); disturbance, GPS and noise parameters are applied here.
+    `on_divergence(time_us, count)` is called after each diverged step (see the module doc;
+    None = silent); `divergences` counts them.
     """
 
     def __init__(
@@ -99,6 +149,7 @@ class SimWorld:
         spawn_alt_m: float = 0.0,
         spawn_motors_stopped: bool = False,
         apply_wind=None,
+        on_divergence=report_divergence_to_stderr,
     ) -> None:
         if step_us <= 0:
             raise ValueError(f"step_us must be > 0, got {step_us}")
@@ -109,6 +160,8 @@ class SimWorld:
         self.spawn_alt_m = float(spawn_alt_m)
         self.spawn_motors_stopped = bool(spawn_motors_stopped)
         self._apply_wind = apply_wind
+        self.on_divergence = on_divergence
+        self.divergences = 0
         self.steps = 0
         self.consumed_mah = 0.0
         self.consumed_j = 0.0
@@ -163,6 +216,13 @@ class SimWorld:
             state = self.model.advance(motor_cmd_norm, dt_s)
         self.steps += 1
         self._state = state
+        if state_diverged(state):
+            self.divergences += 1
+            self.reset_vehicle()
+            state = self._state
+            if self.on_divergence is not None:
+                self.on_divergence(self.time_us, self.divergences)
+            return state, self.sensors.sample(state, self.time_us)
         current_a = float(state.battery_current_a)
         if math.isfinite(current_a):
             self.consumed_mah += current_a * dt_s / 3.6

@@ -125,9 +125,7 @@ def _sim_fuzz() -> dict[str, int]:
     session = _session()
     session.connect()
     names = list(session.world.params.names())
-    # SIM_DIST_* at their limits make the physics diverge: covered by its own xfail below
-    fuzzed = [n for n in names if not n.startswith("SIM_DIST_")]
-    mut = FrameMutator(rng, types=AUTOPILOT_TYPES, param_names=fuzzed, src_system=1,
+    mut = FrameMutator(rng, types=AUTOPILOT_TYPES, param_names=names, src_system=1,
                        src_component=1)  # fmt: skip
     kinds: Counter[str] = Counter()
     resends = steps = silent_stalls = wedges = 0
@@ -145,15 +143,15 @@ def _sim_fuzz() -> dict[str, int]:
             if not session.ready():
                 session.receive(_answer(session.last_sensor_us))
             for _ in range(12):  # a bogus length byte can swallow several answers
-                if session.ready():
+                if session.ready() or session.world.held:  # held at SIM_STOP_AT: no stall
                     break
                 if session.answer_may_be_lost():
                     session.resend_sensor()  # the server re-asks; the autopilot answers again
                     resends += 1
-                else:  # the known stall (see the xfail below): answer swallowed, no drop yet
+                else:  # answer swallowed and the server would not know to re-ask
                     silent_stalls += 1
                 session.receive(_answer(session.last_sensor_us))
-            if not (session.ready() or session.world.held):  # the parser wedge (xfail below)
+            if not (session.ready() or session.world.held):  # a parser wedge: must not happen
                 wedges += 1
                 session.decoder.reset_stream()
                 session.receive(_answer(session.last_sensor_us))
@@ -177,38 +175,37 @@ def _sim_fuzz() -> dict[str, int]:
 
 
 def test_sim_hil_session_survives_garbage_and_keeps_lockstep():
-    """No exception, finite commands/params/state, time forward; a lost answer is recovered by
-    re-sending the sensor (as HilServer does), never by resetting the parser (a wedge)."""
+    """No exception, finite commands/params/state, time forward; a lost answer is always noticed
+    (`answer_may_be_lost()`) and recovered by re-sending the sensor (as HilServer does), never
+    by resetting the parser (a wedge)."""
     got = _sim_fuzz()
-    assert got["wedges"] == 0, got
+    assert got["wedges"] == 0 and got["silent_stalls"] == 0, got
+    assert got["resends"] > 0, got  # the fuzz does swallow answers
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG (sim physics): SIM_DIST_MZ=100 N m, inside its documented range and reachable "
-    "by one PARAM_SET, makes the vehicle state NaN after ~1.3 s of sim time (534 steps); "
-    "HilSession.step() then raises ValueError in HilEncoder.battery_status (round(NaN)) and the "
-    "sim process dies. Needs a rate/state guard in the physics or a tighter parameter range.",
-)
-def test_sim_world_stays_finite_at_the_disturbance_parameter_limits():
+def test_sim_survives_diverged_physics_at_the_disturbance_parameter_limits():
+    """A PARAM_SET far past the documented range is clamped to it, and a moment that still spins
+    the vehicle past the physical rate limit resets it to spawn: lockstep keeps serving, time
+    runs on, every frame encodes (no NaN reaches BATTERY_STATUS)."""
     session = _session()
-    session.world.set_param("SIM_DIST_MZ", 100.0)
+    session.world.on_divergence = None
+    assert session.world.set_param("SIM_DIST_MZ", 100.0) == 5.0  # clamped to the rig's limit
+    session.world.set_param("SIM_DIST_MX", 5.0)
+    last_t = -1
     for _ in range(800):  # 2 s of sim time
-        session.step()  # raises once the state is NaN
+        session.step()
+        assert session.last_sensor_us > last_t
+        last_t = session.last_sensor_us
         session.receive(_answer(session.last_sensor_us))
+    assert session.world.divergences >= 1
+    assert session.world.time_us == 800 * 2500
     state = session.world.state
     assert _all_finite(tuple(state.q_wxyz)) and _all_finite(float(state.battery_voltage_v))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG (sim/hil_server.py HilSession.answer_may_be_lost): a corrupt frame start with a "
-    "large length byte makes pymavlink hold the following answer bytes as its payload; no drop "
-    "is counted until that bogus frame completes, so answer_may_be_lost() is False, the server "
-    "never re-sends the HIL_SENSOR and lockstep stalls for good (the fcu only answers sensors). "
-    "Fix: also count a partial frame pending in the decoder as 'may be lost'.",
-)
 def test_sim_hil_session_notices_an_answer_swallowed_by_a_corrupt_frame_start():
+    """Regression: a bogus length byte holds the answer as payload with no drop counted yet;
+    the pending partial frame must still flag the answer as maybe lost (was a silent stall)."""
     session = _session()
     session.connect()
     session.step()

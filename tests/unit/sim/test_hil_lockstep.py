@@ -193,3 +193,65 @@ def test_first_sensor_of_a_new_client_waits_for_its_answer_then_streams_if_silen
     session.receive(actuator(0, [0.0] * 4, flags=0))  # a non-lockstep answer ends it too
     session.step()
     assert session.ready()
+
+
+def _in_lockstep() -> HilSession:
+    session, _ = make_session()
+    session.step()
+    session.receive(actuator(2500, [0.1] * 4, flags=1))  # declares lockstep, answers 2500
+    session.step()  # sensor 5000, awaiting its answer
+    assert session.lockstep and not session.ready()
+    return session
+
+
+# a MAVLink 2 header declaring a 250-byte payload: pymavlink holds what follows as its payload
+BOGUS_LONG_FRAME_START = bytes([0xFD, 250, 0, 0, 0, 1, 1, 93, 0, 0])
+
+
+def test_answer_swallowed_by_a_long_bogus_frame_is_flagged_before_any_drop_is_counted():
+    session = _in_lockstep()
+    session.receive(BOGUS_LONG_FRAME_START + actuator(5000, [0.4] * 4, flags=1))
+    assert session.counters.total_dropped() == 0  # the bogus frame has not completed yet
+    assert session.decoder.pending_bytes > 0
+    assert not session.ready()
+    assert session.answer_may_be_lost()
+    # the server re-asks; each re-answer feeds the bogus frame until it completes (bad CRC),
+    # after which an answer parses and releases the step
+    answers = 0
+    while not session.ready():
+        assert session.answer_may_be_lost()
+        assert sensor_times(session.resend_sensor()) == [5000]
+        session.receive(actuator(5000, [0.4] * 4, flags=1))
+        answers += 1
+        assert answers <= 8
+    assert answers >= 5  # the 262-byte bogus frame eats 6 44-byte answers; a drop only at the end
+    assert session.counters.total_dropped() >= 1 and session.resends == answers
+    assert session.motor_cmd_norm == pytest.approx((0.4,) * 4)
+    assert not session.answer_may_be_lost()
+    assert sensor_times(session.step()) == [7500]
+
+
+def test_clean_link_never_flags_the_answer_as_lost():
+    session = _in_lockstep()
+    assert not session.answer_may_be_lost()  # waiting, nothing received: just a slow autopilot
+    session.receive(mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(AUTOPILOT))
+    assert not session.answer_may_be_lost() and not session.ready()
+    answer = actuator(5000, [0.2] * 4, flags=1)
+    session.receive(answer[:40])  # a TCP read boundary inside the answer: pending, transient
+    assert session.decoder.pending_bytes == 40
+    session.receive(answer[40:])
+    assert session.decoder.pending_bytes == 0
+    assert session.ready() and not session.answer_may_be_lost()
+    session.step()
+    session.receive(actuator(7500, [0.2] * 4, flags=1))
+    assert session.ready() and not session.answer_may_be_lost()
+    assert session.resends == 0 and session.counters.total_dropped() == 0
+
+
+def test_pending_partial_frame_is_not_flagged_outside_lockstep():
+    session, _ = make_session()
+    session.step()
+    session.end_handshake()  # a silent client: real-time streaming, no lockstep
+    session.receive(BOGUS_LONG_FRAME_START)
+    assert session.decoder.pending_bytes > 0
+    assert session.ready() and not session.answer_may_be_lost()

@@ -117,6 +117,26 @@ def test_lockstep_runs_many_steps_and_survives_garbage(served):
     client.close()
 
 
+def test_server_re_asks_when_a_long_bogus_frame_start_swallows_the_answer(served):
+    """No drop is counted while the bogus frame is incomplete; the pending bytes still make the
+    server re-send the sensor after `lockstep_resend_s`, and each re-answer is taken."""
+    start, _world, _, _ = served
+    server = start(lockstep_resend_s=0.05)
+    client = Client(server.address[1])
+    t = client.next("HIL_SENSOR").time_usec
+    client.send(actuator(t, [0.1] * 4, flags=1))
+    t = client.next("HIL_SENSOR").time_usec
+    client.send(bytes([0xFD, 250, 0, 0, 0, 1, 1, 93, 0, 0]) + actuator(t, [0.1] * 4, flags=1))
+    while True:
+        got = client.next("HIL_SENSOR").time_usec
+        if got != t:
+            break
+        client.send(actuator(t, [0.1] * 4, flags=1))  # the re-ask: answer it again
+    assert got == t + 2500
+    assert 5 <= server.session.resends <= 8
+    client.close()
+
+
 def test_reconnect_keeps_world_state_and_time_runs_forward(served):
     start, _world, model, _ = served
     server = start()

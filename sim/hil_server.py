@@ -323,6 +323,8 @@ class HilServer:
         """SIGINT/SIGTERM -> leave the loop and return normally (exit status 0)."""
 
         def handler(signum: int, frame: object) -> None:
+            if self._stop:  # a second signal (Ctrl-C to the group, then the launcher's SIGTERM)
+                return  # must not interrupt the orderly close
             self._stop = True
             raise _Shutdown
 

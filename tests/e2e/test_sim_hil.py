@@ -186,3 +186,17 @@ def test_sim_exits_zero_on_sigint(sim_process):
     sim.proc.send_signal(2)
     assert sim.proc.wait(timeout=10.0) == 0
     sock.close()
+
+
+def test_sim_exits_zero_without_a_traceback_on_sigint_then_sigterm(sim_process):
+    """Ctrl-C reaches the whole process group and the launcher then sends SIGTERM: the second
+    signal must not interrupt the orderly close."""
+    sim = sim_process()
+    sock = socket.create_connection((sim.host, sim.port), timeout=5.0)
+    sock.recv(100)
+    sim.proc.send_signal(2)
+    sim.proc.send_signal(15)
+    rc, stderr = sim.stop()
+    sock.close()
+    assert rc == 0
+    assert "Traceback" not in stderr

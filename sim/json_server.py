@@ -7,7 +7,10 @@ Two layers:
   smaller one means SITL restarted (the vehicle is reset to the spawn point at time 0, then
   stepped); a jump forward means frames were lost (counted, then one step as usual:
   ArduPilot's clock advances by our timestamp, so nothing is skipped on its side). Bad
-  packets (size, magic, frame_rate 0) are counted and ignored.
+  packets (size, magic, frame_rate 0) are counted and ignored. A step that diverges (NaN
+  state or a body rate past `sim.world.BODY_RATE_LIMIT_RAD_S`, the same guard as the HIL
+  world) resets the vehicle to spawn while the timestamp runs on, is counted in `diverged`
+  and reported through `on_divergence` (default: one stderr line), so no NaN reaches the wire.
 - `JsonServer`: UDP on 127.0.0.1:9002 by default, replies to whoever sent the packet,
   paces replies with `--speed` (1 = real time, max = as fast as ArduPilot asks). ArduPilot
   re-sends the same frame after 1 s without an answer; if that happens the last reply is
@@ -30,6 +33,7 @@ import numpy as np
 
 from sim.ardupilot_json import JsonSitlError, encode_state, parse_servo_packet, pwm_to_motor_cmd
 from sim.pacing import PacedClock
+from sim.world import report_divergence_to_stderr, reset_to_spawn, state_diverged
 
 RESEND_AFTER_S = 0.5  # a duplicate this long after our last reply: that reply was lost
 POLL_S = 0.2  # how often the server loop checks for a stop request
@@ -45,12 +49,14 @@ class JsonStats:
     resets: int = 0  # frame_count went backwards: SITL restarted, vehicle reset
     bad: int = 0  # packets that are not servo packets, ignored
     resent: int = 0  # last reply re-sent because ArduPilot re-sent its frame
+    diverged: int = 0  # steps whose physics diverged: vehicle reset to spawn, time ran on
 
     def summary(self) -> str:
         """One line: every counter."""
         return (
             f"frames {self.frames}, duplicates {self.duplicates}, missed {self.missed}, "
-            f"resets {self.resets}, bad {self.bad}, resent {self.resent}"
+            f"resets {self.resets}, bad {self.bad}, resent {self.resent}, "
+            f"diverged {self.diverged}"
         )
 
 
@@ -58,16 +64,23 @@ class JsonLockstep:
     """Servo packet in -> one physics step -> JSON state line out. No I/O, no clock.
 
     `model` is a `sim.physics.VehicleModel`; `spawn_alt_m` / `spawn_motors_stopped` say how
-    it is put back when ArduPilot restarts. `last_event` names what the last packet did:
-    "step", "duplicate", "bad" (with `last_error`).
+    it is put back when ArduPilot restarts or the physics diverges. `on_divergence(time_us,
+    count)` is called after each diverged step (None = silent). `last_event` names what the
+    last packet did: "step", "diverged", "duplicate", "bad" (with `last_error`).
     """
 
     def __init__(
-        self, model, *, spawn_alt_m: float = 0.0, spawn_motors_stopped: bool = False
+        self,
+        model,
+        *,
+        spawn_alt_m: float = 0.0,
+        spawn_motors_stopped: bool = False,
+        on_divergence=report_divergence_to_stderr,
     ) -> None:
         self.model = model
         self.spawn_alt_m = float(spawn_alt_m)
         self.spawn_motors_stopped = bool(spawn_motors_stopped)
+        self.on_divergence = on_divergence
         self.stats = JsonStats()
         self.last_frame: int | None = None
         self.last_event = ""
@@ -77,17 +90,17 @@ class JsonLockstep:
         self.view = model.view()
         self._rate_hz = 0
         self._dt_s = 0.0
+        self._time_offset_s = 0.0  # sim time before the last divergence reset, s
 
     @property
     def time_s(self) -> float:
-        """Physics time of the last reply, s."""
-        return self.view.time_s
+        """Sim time of the last reply (the JSON timestamp), s: physics time plus the time run
+        before any divergence reset, so it never goes back unless ArduPilot restarts."""
+        return self._time_offset_s + self.view.time_s
 
     def _reset_vehicle(self) -> None:
-        if self.spawn_motors_stopped:
-            self.model.reset(self.spawn_alt_m, motor_omega_rad_s=(0.0, 0.0, 0.0, 0.0))
-        else:
-            self.model.reset(self.spawn_alt_m)
+        reset_to_spawn(self.model, self.spawn_alt_m, motors_stopped=self.spawn_motors_stopped)
+        self._time_offset_s = 0.0
 
     def handle(self, data: bytes) -> bytes | None:
         """Process one datagram; the state line to send back, or None (duplicate or bad)."""
@@ -114,10 +127,23 @@ class JsonLockstep:
             self._rate_hz = pkt.frame_rate_hz
             self._dt_s = 1.0 / pkt.frame_rate_hz
         pwm_to_motor_cmd(pkt.pwm_us, self._cmd)
+        time_before_s = self.time_s
         self.model.advance_fast(self._cmd, self._dt_s, out=self.view.buf)
         self.stats.frames += 1
         self.last_event = "step"
-        return encode_state(self.view)
+        if state_diverged(self.view):
+            self._reset_after_divergence(time_before_s + self._dt_s)
+        return encode_state(self.view, timestamp_s=self.time_s)
+
+    def _reset_after_divergence(self, time_s: float) -> None:
+        """Spawn the vehicle again after a diverged step that ended at sim time `time_s`."""
+        reset_to_spawn(self.model, self.spawn_alt_m, motors_stopped=self.spawn_motors_stopped)
+        self.model.outputs_into(self.view.buf)
+        self._time_offset_s = time_s - self.view.time_s
+        self.stats.diverged += 1
+        self.last_event = "diverged"
+        if self.on_divergence is not None:
+            self.on_divergence(int(round(time_s * 1e6)), self.stats.diverged)
 
 
 class JsonServer:

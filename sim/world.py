@@ -75,6 +75,18 @@ def report_divergence_to_stderr(time_us: int, count: int) -> None:
         )
 
 
+def reset_to_spawn(model, spawn_alt_m: float, *, motors_stopped: bool) -> None:
+    """Restart `model` at `spawn_alt_m` (m above ground) at rest, model time 0.
+
+    Mid-air spawns start with the rotors at hover speed (the physics' trim) unless
+    `motors_stopped`. Shared by the HIL world and the JSON SITL face so both reset alike.
+    """
+    if motors_stopped:
+        model.reset(spawn_alt_m, motor_omega_rad_s=(0.0, 0.0, 0.0, 0.0))
+    else:
+        model.reset(spawn_alt_m)
+
+
 def state_diverged(state: Truth) -> bool:
     """True if `state` holds a non-finite number or a body rate beyond the physical limit."""
     buf = getattr(state, "buf", None)
@@ -235,10 +247,7 @@ class SimWorld:
         Mid-air spawns start with the rotors at hover speed (the physics' trim) unless
         `spawn_motors_stopped`.
         """
-        if self.spawn_motors_stopped:
-            self.model.reset(self.spawn_alt_m, motor_omega_rad_s=(0.0, 0.0, 0.0, 0.0))
-        else:
-            self.model.reset(self.spawn_alt_m)
+        reset_to_spawn(self.model, self.spawn_alt_m, motors_stopped=self.spawn_motors_stopped)
         if self._fast:
             self.model.outputs_into(self._view.buf)
         else:

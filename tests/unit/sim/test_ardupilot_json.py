@@ -175,3 +175,42 @@ def test_lockstep_matches_the_physics_stepped_directly():
         state = reference.advance(pwm_to_motor_cmd(pwm), 0.0025)
     assert doc["position"] == state.pos_ned_m.tolist()
     assert doc["quaternion"] == state.q_wxyz.tolist()
+
+
+def test_a_diverging_json_vehicle_resets_to_spawn_and_the_stream_stays_finite(capsys):
+    session = JsonLockstep(_model(), spawn_alt_m=10.0)
+    session.model.set_disturbance((0.0, 0.0, 0.0), (0.0, 0.0, 1.0e6))  # forced past any range
+    stamps, events = [], []
+    for count in range(40):
+        reply = session.handle(_pkt(count))  # encode_state raises on NaN: every line is finite
+        doc = decode_state(reply)
+        stamps.append(doc["timestamp"])
+        events.append(session.last_event)
+        if session.last_event == "diverged":
+            assert doc["position"][2] == pytest.approx(-10.0, abs=1e-9)  # back at spawn
+            assert doc["imu"]["gyro"] == [0.0, 0.0, 0.0]
+            session.model.set_disturbance((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    assert session.stats.diverged == 1 == events.count("diverged")
+    assert session.stats.frames == 40 and session.stats.resets == 0
+    # time runs on through the reset: one 2.5 ms step per frame, no jump back to 0
+    assert stamps == pytest.approx([0.0025 * (i + 1) for i in range(40)], abs=1e-9)
+    assert "diverged 1" in session.stats.summary()
+    err = capsys.readouterr().err
+    assert err.count("sim: physics diverged at t=") == 1 and "vehicle reset to spawn" in err
+
+
+def test_repeated_json_divergence_is_counted_every_time_but_reported_once(capsys):
+    seen = []
+    session = JsonLockstep(
+        _model(), spawn_alt_m=10.0, on_divergence=lambda t_us, n: seen.append((t_us, n))
+    )
+    session.model.set_disturbance((0.0, 0.0, 0.0), (1.0e6, 0.0, 0.0))  # survives each reset
+    for count in range(30):
+        session.handle(_pkt(count))
+    assert session.stats.diverged >= 5
+    assert [n for _, n in seen] == list(range(1, session.stats.diverged + 1))
+    assert all(t_us % 2500 == 0 and 0 < t_us <= 30 * 2500 for t_us, _ in seen)
+    assert capsys.readouterr().err == ""  # the callback replaced the stderr line
+    # an ArduPilot restart after a divergence still starts the clock from 0
+    doc = decode_state(session.handle(_pkt(0)))
+    assert session.stats.resets == 1 and doc["timestamp"] == pytest.approx(0.0025)

@@ -21,7 +21,7 @@ import orjson
 import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Metadata, Schema
+from mcap.records import Channel, Chunk, Metadata, Schema
 
 MAGIC = bytes((137, 77, 67, 65, 80, 48, 13, 10))
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
@@ -103,6 +103,7 @@ class Recording:
         self.end_ns = end_ns
         self._counts = counts
         self._scan = scan
+        self._shortfall_reported = False
 
     @property
     def indexed(self) -> bool:
@@ -138,6 +139,8 @@ class Recording:
         (inclusive start, exclusive end) and `topics` an optional topic filter."""
         wanted = None if topics is None else set(topics)
         if self._scan is None:
+            everything = wanted is None and start is None and end is None
+            yielded = 0
             try:
                 with open(self.path, "rb") as f:
                     reader = SeekingReader(f)
@@ -147,6 +150,7 @@ class Recording:
                         end_time=end,
                         log_time_order=True,
                     ):
+                        yielded += 1
                         yield self.channels[ch.id], msg.log_time, msg.data
             except (RecordingError, OSError):
                 raise
@@ -155,6 +159,13 @@ class Recording:
                     f"{self.path}: damaged data behind an intact index "
                     f"({type(exc).__name__}: {exc})"
                 ) from exc
+            expected = sum(self._counts.values())
+            if everything and yielded != expected and not self._shortfall_reported:
+                # the file changed after open, or damage the chunk check could not see
+                self._shortfall_reported = True
+                self.damage.append(
+                    Damage(0, 0, f"index lists {expected} messages, the chunks held {yielded}")
+                )
             return
         for log_ns, cid, data in self._scan.messages:
             if start is not None and log_ns < start:
@@ -238,6 +249,8 @@ def _open_indexed(path: Path) -> Recording | None:
             if summary is None or summary.statistics is None:
                 return None
             metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+            if not _chunks_intact(f, summary.chunk_indexes):
+                return None  # damage behind an intact index: the linear scan salvages and lists it
     except Exception:  # any inconsistency: the linear scan will explain it
         return None
     stats = summary.statistics
@@ -253,6 +266,61 @@ def _open_indexed(path: Path) -> Recording | None:
         end_ns=stats.message_end_time,
         scan=None,
     )
+
+
+def _chunks_intact(f, chunk_indexes) -> bool:
+    """Check every indexed chunk against its own checksum before trusting the summary.
+
+    Why: bytes zeroed or flipped inside a chunk leave the summary and footer intact, and the
+    mcap reader then skips the garbage as "unknown records" - fewer messages with no error.
+    Each chunk must sit where its index says, decompress to its declared size, and match its
+    CRC-32 (or, if the writer left the CRC at 0, walk cleanly record by record to its end).
+    """
+    for ci in chunk_indexes:
+        f.seek(ci.chunk_start_offset)
+        head = f.read(9)
+        if len(head) != 9 or head[0] != _OP_CHUNK:
+            return False
+        (length,) = _U64.unpack_from(head, 1)
+        if length + 9 != ci.chunk_length:
+            return False
+        chunk = Chunk.read(ReadDataStream(f))
+        data = _decompress(chunk.compression, chunk.data, chunk.uncompressed_size)
+        if data is None or len(data) != chunk.uncompressed_size:
+            return False
+        if chunk.uncompressed_crc:
+            if zlib.crc32(data) != chunk.uncompressed_crc:
+                return False
+        elif not _records_walk_to_end(data):
+            return False
+    return True
+
+
+def _decompress(compression: str, records: bytes, usize: int) -> bytes | None:
+    """A chunk's records, decompressed; None if the compression is unknown or fails."""
+    try:
+        if compression == "zstd":
+            return zstandard.ZstdDecompressor().decompress(records, max_output_size=usize)
+        if compression == "lz4":
+            import lz4.frame  # type: ignore[import-not-found]
+
+            return lz4.frame.decompress(records)
+        if compression == "":
+            return bytes(records)
+    except Exception:
+        return None
+    return None
+
+
+def _records_walk_to_end(data: bytes) -> bool:
+    """True if `data` is a clean sequence of valid (opcode, u64 length, body) records."""
+    pos, n = 0, len(data)
+    while pos < n:
+        if pos + 9 > n or data[pos] not in _VALID_OPCODES:
+            return False
+        (length,) = _U64.unpack_from(data, pos + 1)
+        pos += 9 + length
+    return pos == n
 
 
 def _open_linear(path: Path) -> Recording:

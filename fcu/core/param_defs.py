@@ -178,6 +178,7 @@ PARAM_DEFS: tuple[ParamDef, ...] = (
     ParamDef("FS_THR_ENABLE", I8, 1, 0, 6, "", "RC failsafe: 0 off, 1 RTL, 3 land, 5 land"),
     ParamDef("MIS_RESTART", I8, 0, 0, 1, "", "AUTO: 0 resume mission, 1 restart from start"),
     ParamDef("ATC_SLEW_YAW", F, 6000.0, 500.0, 18000.0, "cdeg/s", "AUTO/GUIDED yaw slew rate"),
+    ParamDef("GCS_PID_MASK", I16, 0, 0, 15, "", "PID_TUNING axes: 1 roll 2 pitch 4 yaw 8 accel z"),
 )
 
 PARAM_INDEX: dict[str, int] = {d.name: i for i, d in enumerate(PARAM_DEFS)}

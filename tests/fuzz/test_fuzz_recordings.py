@@ -74,26 +74,30 @@ def test_damaged_recordings_open_with_salvage_or_raise_recording_error(tmp_path,
     assert outcome["opened"] > 0 and outcome["RecordingError"] > 0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG (logs/reader.py indexed path): zeroing bytes inside a chunk's records while "
-    "summary and footer stay intact opens as complete with no damage listed, and messages() "
-    "yields fewer messages than message_counts() says - silent loss, not salvage or an error.",
-)
 def test_zeroed_chunk_behind_an_intact_index_is_reported_as_damage(tmp_path, recording_bytes):
     rng = np.random.default_rng(5)
     path = tmp_path / "zeroed.mcap"
     silent_losses.clear()
+    tried = short = listed_at_open = 0
     for _ in range(200):
         kind, data = damage(recording_bytes, rng)
         if kind != "zeroed":
             continue
+        tried += 1
         path.write_bytes(data)
         try:
+            rec = open_recording(path)
+            damage_at_open = list(rec.damage)
             _read_everything(path)
         except RecordingError:
             continue
+        listed_at_open += bool(damage_at_open)
+        short += sum(1 for _ in rec.messages()) != sum(rec.message_counts().values())
+    assert tried > 10
     assert silent_losses == [], f"{len(silent_losses)} zeroed files read as complete but short"
+    assert short == 0, f"{short} zeroed files yield fewer messages than their counts say"
+    # the chunk CRCs catch the zeroing when the file is opened, not after a short read
+    assert listed_at_open >= tried * 0.8, f"only {listed_at_open} of {tried} listed damage at open"
 
 
 def _read_everything_bytes(tmp_path, data: bytes) -> int:

@@ -12,7 +12,7 @@ from fcu.link.hil import HilDecoder
 from fcu.link.transports import Link, Received
 from gcs.mission_plan import PlanError
 from gcs.plan_file import parse_plan, render_plan
-from logs.reader import RecordingError, open_recording
+from logs.reader import open_recording
 from logs.recorder import FlightRecorder
 from tests.unit.fcu.conftest import LAT0, LON0, standing_frame
 from tests.unit.gcs.test_plan_files import QGC_PLAN
@@ -73,7 +73,7 @@ def test_do_set_home_far_from_the_ekf_origin_is_denied():
     assert ap.set_home(LAT0 + 0.1, LON0, 600.0) is CommandResult.ACCEPTED  # 11 km away
 
 
-def test_corrupt_chunk_behind_an_intact_index_is_a_recording_error(tmp_path):
+def test_corrupt_chunk_behind_an_intact_index_is_salvaged_and_listed_as_damage_at_open(tmp_path):
     path = tmp_path / "r.mcap"
     with FlightRecorder(path, start_epoch_us=START_EPOCH_US, backend="thread") as rec:
         for t_us, link, direction, raw in vehicle_frames(n_s=1.0):
@@ -82,6 +82,7 @@ def test_corrupt_chunk_behind_an_intact_index_is_a_recording_error(tmp_path):
     data[len(data) // 4] ^= 0xFF  # inside the first chunk's compressed records
     path.write_bytes(bytes(data))
     rec = open_recording(path)
-    assert rec.indexed  # the summary still reads
-    with pytest.raises(RecordingError, match="damaged data behind an intact index"):
-        sum(1 for _ in rec.messages())
+    assert not rec.indexed  # the chunk check refused the index: read linearly instead
+    (lost,) = [d for d in rec.damage if "chunk" in d.reason]
+    assert lost.lost_bytes > 1000, rec.summary_lines()  # the whole zstd chunk, not one byte
+    assert sum(1 for _ in rec.messages()) == sum(rec.message_counts().values())

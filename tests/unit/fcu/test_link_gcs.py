@@ -355,6 +355,24 @@ def test_pid_tuning_per_mask_axis(fcu):
     assert telemetry.wind().speed == 0.0
 
 
+def test_gcs_pid_mask_set_over_the_link_sends_pid_tuning_for_those_axes_only(fcu):
+    fcu.clear()
+    fcu.run_s(1.0)
+    assert fcu.of_type("PID_TUNING") == []  # default 0: ArduCopter sends none
+    fcu.send(_M.MAVLink_param_set_message(1, 1, b"GCS_PID_MASK", 9, _M.MAV_PARAM_TYPE_INT16))
+    (ack,) = [m for m in fcu.of_type("PARAM_VALUE") if m.param_id == "GCS_PID_MASK"]
+    assert ack.param_value == 9.0
+    hz = 10.0
+    pid_id = _M.MAVLINK_MSG_ID_PID_TUNING
+    assert fcu.command(_M.MAV_CMD_SET_MESSAGE_INTERVAL, pid_id, 1e6 / hz) == 0
+    fcu.clear()
+    fcu.run_s(2.0)
+    axes = [m.axis for m in fcu.of_type("PID_TUNING")]
+    assert set(axes) == {_M.PID_TUNING_ROLL, _M.PID_TUNING_ACCZ}  # bits 1 and 8
+    assert axes.count(_M.PID_TUNING_ROLL) == pytest.approx(2.0 * hz, abs=1)
+    assert axes.count(_M.PID_TUNING_ACCZ) == axes.count(_M.PID_TUNING_ROLL)
+
+
 # -- commands -------------------------------------------------------------------------------
 def test_flight_termination_disarms_at_once_and_motors_stop(fcu):
     assert fcu.command(_M.MAV_CMD_COMPONENT_ARM_DISARM, 1, 2989) == _M.MAV_RESULT_ACCEPTED

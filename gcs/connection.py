@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import secrets
 import sys
 import time
@@ -173,6 +174,19 @@ class VehicleState:
         return math.nan if pos is None else pos.relative_alt / 1000.0
 
 
+def open_mavlink2(url: str, **kwargs: Any) -> Any:
+    """`mavutil.mavlink_connection(url, ...)` speaking MAVLink 2 from its first packet.
+
+    pymavlink picks the wire version from the MAVLINK20 environment variable (as MAVProxy does,
+    this sets it). Without it the link would send MAVLink 1 until it first hears a MAVLink 2
+    packet, and MAVLink 1 silently drops extension fields: `mission_type` (a fence or rally
+    upload would land in the mission) and COMMAND_ACK's extras. The late switch also replaces
+    `conn.mav`, resetting its sequence number.
+    """
+    os.environ["MAVLINK20"] = "1"
+    return mavutil.mavlink_connection(url, **kwargs)
+
+
 def is_vehicle_heartbeat(msg: Any) -> bool:
     """A HEARTBEAT from an autopilot (not a GCS, not a camera or gimbal)."""
     return (
@@ -220,7 +234,7 @@ class VehicleLink:
         if sysid is not None and not 1 <= sysid <= 255:
             raise UsageError(f"--sysid must be 1..255, got {sysid}")
         try:
-            conn = mavutil.mavlink_connection(
+            conn = open_mavlink2(
                 url,
                 source_system=GCS_SOURCE_SYSTEM,
                 source_component=GCS_SOURCE_COMPONENT,

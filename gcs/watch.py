@@ -59,6 +59,7 @@ class TelemetryView:
     last: dict[str, Any] = field(default_factory=dict)
     texts: deque = field(default_factory=lambda: deque(maxlen=8))
     counts: dict[str, int] = field(default_factory=dict)
+    _chunk_id: int = 0  # id of the long STATUSTEXT last heard (0: a one-chunk text)
 
     def update(self, msg: Any) -> None:
         """Fold one message in (messages from other systems than `sysid` are ignored)."""
@@ -74,8 +75,14 @@ class TelemetryView:
         self.last[kind] = msg
         self.counts[kind] = self.counts.get(kind, 0) + 1
         if kind == "STATUSTEXT":
-            t_s = self.time_boot_s()
-            self.texts.append((t_s, int(msg.severity), str(msg.text)))
+            text = str(msg.text).split("\x00", 1)[0]
+            chunk_id = int(getattr(msg, "id", 0) or 0)
+            if chunk_id and chunk_id == self._chunk_id and self.texts:
+                t_s, severity, head = self.texts[-1]  # MAVLink 2 long text: join its chunks
+                self.texts[-1] = (t_s, severity, head + text)
+            else:
+                self.texts.append((self.time_boot_s(), int(msg.severity), text))
+            self._chunk_id = chunk_id
 
     def has(self, *kinds: str) -> bool:
         return all(k in self.last for k in kinds)
@@ -128,7 +135,8 @@ class TelemetryView:
             ok = sys_status.onboard_control_sensors_health & _M.MAV_SYS_STATUS_PREARM_CHECK
             rows.append(("pre-arm", "ok" if ok else "failing"))
         elif batt is not None:
-            rows.append(("battery", f"{_fmt(batt.battery_remaining, 'd', ' %')}"))
+            pct = batt.battery_remaining if batt.battery_remaining >= 0 else None  # -1: unknown
+            rows.append(("battery", f"{_fmt(pct, 'd', ' %')}"))
         gps = g("GPS_RAW_INT")
         if gps is not None:
             fix = _GPS_FIX.get(int(gps.fix_type), str(gps.fix_type))

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from gcs.connection import open_mavlink2
 from gcs.gesture.policy import Action, ControlMode, Setpoint
 
 COPTER_MODE_GUIDED = 4
@@ -99,7 +100,7 @@ class MavlinkSender:
     def connect(cls, url: str, *, source_system: int = 255, **kw: float) -> MavlinkSender:
         """Open a pymavlink URL (tcp:HOST:PORT, udpout:HOST:PORT, udpin:..., serial)."""
         try:
-            conn = mavutil.mavlink_connection(
+            conn = open_mavlink2(
                 url, source_system=source_system, source_component=190, autoreconnect=True
             )
         except Exception as exc:  # pymavlink raises bare OSError/ValueError/socket errors

@@ -128,10 +128,16 @@ def _free_base(kind: int, stride: int, count: int) -> int:
 
 
 class FleetLink:
-    """One pymavlink UDP server on the shared GCS port; state and sim time kept per sysid."""
+    """One pymavlink UDP server on the shared GCS port; state and sim time kept per sysid.
+
+    Three vehicles at --speed max stream far faster than real time into this one socket, so a
+    datagram (an ACK) can be lost to a full receive buffer, exactly as on a busy radio: the buffer
+    is enlarged and commands are retransmitted with `confirmation` counting up, as a GCS does.
+    """
 
     def __init__(self, port: int) -> None:
         self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+        self.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         self.last: dict[int, dict[str, object]] = {}
         self.sim_time_s: dict[int, float] = {}
 
@@ -161,9 +167,14 @@ class FleetLink:
 
     def command(self, sysid: int, command: int, *params: float) -> int:
         p = [*params, *([0.0] * (7 - len(params)))]
-        self.conn.mav.command_long_send(sysid, 1, command, 0, *p)
-        ack = self.wait(sysid, "COMMAND_ACK", lambda m: m.command == command, 5.0)
-        return int(ack.result)
+        for confirmation in range(4):
+            self.conn.mav.command_long_send(sysid, 1, command, confirmation, *p)
+            try:
+                ack = self.wait(sysid, "COMMAND_ACK", lambda m: m.command == command, 3.0)
+            except StackError:
+                continue
+            return int(ack.result)
+        raise StackError(f"sysid {sysid}: command {command} never acknowledged (4 attempts)")
 
     def armed(self, sysid: int) -> bool:
         hb = self.last[sysid]["HEARTBEAT"]

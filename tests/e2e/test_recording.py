@@ -165,11 +165,10 @@ def test_replay_of_the_recorded_flight_reproduces_the_sequence_and_timing(flight
     """`gcs replay` re-sends the vehicle's outgoing traffic with the recorded (sim) timing."""
     stack, _peer, _seen = flight
     rec = open_recording(stack.record_path)
-    start_ns = None
+    start_ns = rec.start_ns  # `--end 4` counts from the start of the recording, as the CLI does
     recorded: list[tuple[float, bytes]] = []
     for _ch, t_ns, data in rec.messages(topics=["/mavlink/udp0/tx"]):
-        start_ns = t_ns if start_ns is None else start_ns
-        if (t_ns - start_ns) / 1e9 > 4.0:
+        if t_ns >= start_ns + 4_000_000_000:
             break
         recorded.append(((t_ns - start_ns) / 1e9, data))
     listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -6,27 +6,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from fcu.link.commands import ACCEPTED, DENIED, DUPLICATE_WINDOW_S, CommandProtocol, finite
 from fcu.link.gcs import GcsEndpoint, Request
-from fcu.link.transports import Link
-
-
-class RecordingLink(Link):
-    """A link that keeps what is sent to it (no sockets)."""
-
-    def __init__(self) -> None:
-        super().__init__("test", 1, 1)
-        self.sent: list = []
-
-    def send(self, msg, peer=None) -> None:
-        self.sent.append(msg)
-
-    def poll(self):
-        return []
-
-    def fileno_list(self):
-        return []
-
-    def close(self) -> None:
-        pass
+from tests.unit.fcu.memory_link import MemoryLink
 
 
 class FakeClock:
@@ -38,7 +18,7 @@ class FakeClock:
 
 
 def _setup():
-    link = RecordingLink()
+    link = MemoryLink()
     gcs = GcsEndpoint([link], sysid=1)
     clock = FakeClock()
     proto = CommandProtocol(gcs, clock=clock)

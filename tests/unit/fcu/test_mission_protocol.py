@@ -7,31 +7,12 @@ from fcu.core import Autopilot, ParameterStore
 from fcu.core.mission import MissionType
 from fcu.link.gcs import GcsEndpoint
 from fcu.link.missions import RETRY_S, TIMEOUT_S, MissionProtocol
-from fcu.link.transports import Link, Received, new_codec
+from fcu.link.transports import Received, new_codec
+from tests.unit.fcu.memory_link import MemoryLink
 
 _M = mavlink2
 LAT, LON = -35.363261, 149.165230
 PEER = ("127.0.0.1", 14550)
-
-
-class MemoryLink(Link):
-    """A link whose 'wire' is a list: what the fcu sends is decoded into `sent`."""
-
-    def __init__(self) -> None:
-        super().__init__("mem", 1, 1)
-        self.sent: list = []
-
-    def send(self, msg, peer=None) -> None:
-        self.sent.append(msg)
-
-    def poll(self):
-        return []
-
-    def fileno_list(self):
-        return []
-
-    def close(self) -> None:
-        pass
 
 
 class Clock:

@@ -61,10 +61,15 @@ class Stack:
         self.tcp_port = self.tcp_port or free_port()
         self.gcs_udp_port = self.gcs_udp_port or free_port(socket.SOCK_DGRAM)
         self.api_udp_port = self.api_udp_port or free_port(socket.SOCK_DGRAM)
+        # The sim gets an explicit free port too: with --sim-port 0 its ephemeral pick could land
+        # on the TCP port reserved above (seen: both on 39935, "Address already in use").
+        sim_port = 0 if "-n" in self.extra_args else free_port()  # a fleet picks its own
+        while sim_port == self.tcp_port:
+            sim_port = free_port()
         cmd = [
             sys.executable, "-m", "gcs.launcher",
             "--speed", self.speed, "--seed", str(self.seed), "--airframe", self.airframe,
-            "--sim-port", "0", "--tcp", str(self.tcp_port),
+            "--sim-port", str(sim_port), "--tcp", str(self.tcp_port),
             "--out", f"127.0.0.1:{self.gcs_udp_port}", "--out", f"127.0.0.1:{self.api_udp_port}",
             "--params", str(self.workdir / "params.parm"),
         ]  # fmt: skip

@@ -21,18 +21,28 @@ parameters define them):
   white noise + a first-order Gauss-Markov drift (exact discretisation a = exp(-dt/tau)), so
   the error wanders slowly like a real receiver's; eph/epv reported from the configured
   sigmas; fix loss on request (fix type NO_FIX, no satellites).
+
+Speed (one sample runs 400 times a second per vehicle): all per-call arithmetic — schedules,
+IMU bias walk and noise, baro, mag, GPS error and the latency buffer (a ring of truth rows) —
+is one numba call (`_sample_kernel`, no fastmath, no parallelism: bit-reproducible). The noise
+comes from the seeded generator in blocks of `_NORMAL_BLOCK` standard normals consumed in a
+fixed order (IMU 12, baro 1 (+1 temperature), mag 3, GPS 9 per sample), so a seed gives one
+stream of readings whatever the truth's type (a `VehicleState` or the physics' live
+`VehicleView`, read as one vector). The field in NED is computed once at home (WMM).
 """
 
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from numba import njit
 
 from sim.geo import GeoPoint, LocalTangentFrame
+from sim.physics import layout as L
 from sim.physics.state import VehicleState
+from sim.physics.view import VehicleView
 
 G0_M_S2 = 9.80665
 
@@ -294,186 +304,402 @@ class SensorSuite:
         self.frame = LocalTangentFrame(home)
         self.mag_field_ned_gauss = earth_field_ned_gauss(home, config.mag.decimal_year)
         self._config = config
-        self._apply_schedules(config)
         imu = config.imu
-        self._accel_bias = (rng.standard_normal(3) * imu.accel_bias_init_m_s2).tolist()
-        self._gyro_bias = (rng.standard_normal(3) * imu.gyro_bias_init_rad_s).tolist()
-        self._normal_buf: list[float] = []
-        self._normal_pos = 0
-        self._gps_drift_ned_m = np.zeros(3)
-        self._gps_drift_started = False
-        self._history: deque[tuple[int, np.ndarray, np.ndarray]] = deque()
-        self._last_imu_us: int | None = None
+        # one float vector for the kernel (fewer call arguments): config | state | out | normals
+        self._f = np.zeros(_F_N)
+        self._cfg = self._f[_F_CFG : _F_CFG + _C_N]
+        self._st = self._f[_F_ST : _F_ST + _S_N]
+        self._out = self._f[_F_OUT : _F_OUT + _O_N]
+        self._normals = self._f[_F_NORMALS:]
+        self._st[_S_ACCEL_BIAS : _S_ACCEL_BIAS + 3] = rng.standard_normal(3) * (
+            imu.accel_bias_init_m_s2
+        )
+        self._st[_S_GYRO_BIAS : _S_GYRO_BIAS + 3] = rng.standard_normal(3) * (
+            imu.gyro_bias_init_rad_s
+        )
+        self._ist = np.zeros(_I_N, dtype=np.int64)
+        self._ist[_I_LAST_IMU] = _NEVER
+        self._ist[_I_LAST_GPS] = _NEVER
+        self._apply_config(config)
+        self._ist[_I_NORMAL_POS] = _NORMAL_BLOCK  # used up: the first sample draws a block
+        self._hist = np.zeros((_HIST_START_ROWS, _H_N))
+        self._truth = np.zeros(L.N_VIEW)
         self._imu = ImuReading((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
         self._baro = BaroReading(isa_pressure_pa(home.alt_amsl_m), home.alt_amsl_m, 15.0)
         self._mag = MagReading((0.0, 0.0, 0.0))
         self._gps: GpsReading | None = None
-        self._last_gps_us: int | None = None
+        self._refill_normals()
 
     @property
     def config(self) -> SensorConfig:
         """The models in force."""
         return self._config
 
-    def _apply_schedules(self, config: SensorConfig) -> None:
-        old = getattr(self, "_sched", None)
-        self._sched = {
-            "imu": SampleSchedule(config.imu.rate_hz),
-            "baro": SampleSchedule(config.baro.rate_hz),
-            "mag": SampleSchedule(config.mag.rate_hz),
-            "gps": SampleSchedule(config.gps.rate_hz),
-        }
-        if old is not None:
-            for name, sched in self._sched.items():
-                sched.next_us = old[name].next_us
+    def _apply_config(self, config: SensorConfig) -> None:
+        """Write the models' numbers and the sample periods into the kernel arrays."""
+        c = self._cfg
+        imu, baro, mag, gps = config.imu, config.baro, config.mag, config.gps
+        c[_C_ACC_N] = imu.accel_noise_m_s2
+        c[_C_GYR_N] = imu.gyro_noise_rad_s
+        c[_C_ACC_WALK] = imu.accel_bias_walk_m_s2_rt_s
+        c[_C_GYR_WALK] = imu.gyro_bias_walk_rad_s_rt_s
+        c[_C_VIB_A] = imu.vib_accel_m_s2_per_rad_s
+        c[_C_VIB_G] = imu.vib_gyro_rad_s_per_rad_s
+        c[_C_BARO_N] = baro.alt_noise_m
+        c[_C_TEMP_N] = baro.temperature_noise_c
+        c[_C_MAG_N] = mag.noise_gauss
+        c[_C_MAG_FIELD : _C_MAG_FIELD + 3] = self.mag_field_ned_gauss
+        c[_C_HOME_ALT] = self.home.alt_amsl_m
+        c[_C_LAG_US] = round(gps.lag_ms * 1000.0)
+        c[_C_KEEP_US] = int(gps.lag_ms * 1000.0) + 1
+        c[_C_DRIFT_H] = gps.drift_h_m
+        c[_C_DRIFT_V] = gps.drift_v_m
+        c[_C_DRIFT_TAU] = gps.drift_tau_s
+        c[_C_POS_H] = gps.pos_noise_h_m
+        c[_C_POS_V] = gps.pos_noise_v_m
+        c[_C_VEL_N] = gps.vel_noise_m_s
+        for k, rate_hz in enumerate((imu.rate_hz, baro.rate_hz, mag.rate_hz, gps.rate_hz)):
+            self._ist[_I_PERIOD + k] = SampleSchedule(rate_hz).period_us
 
     def reconfigure(self, config: SensorConfig) -> None:
         """Replace the noise/rate models at run time (SIM_* params); biases and drift persist."""
         if config.mag.decimal_year != self._config.mag.decimal_year:
             self.mag_field_ned_gauss = earth_field_ned_gauss(self.home, config.mag.decimal_year)
         self._config = config
-        self._apply_schedules(config)
+        self._apply_config(config)
 
     def set_gps_fix_lost(self, lost: bool) -> None:
         """Force GPS fix loss (True) or restore it (False)."""
         self.reconfigure(replace(self._config, gps=replace(self._config.gps, fix_lost=bool(lost))))
 
     def sample(self, state: VehicleState, time_us: int) -> SensorReadings:
-        """Sample every due sensor from ground truth at sim time `time_us` (integer µs)."""
-        cfg = self._config
-        sched = self._sched
-        imu_up = sched["imu"].due(time_us)
-        baro_up = sched["baro"].due(time_us)
-        mag_up = sched["mag"].due(time_us)
-        gps_up = sched["gps"].due(time_us)
-        self._record_history(state, time_us, cfg.gps)
-        if imu_up:
-            self._imu = self._sample_imu(state, time_us, cfg.imu)
-        if baro_up:
-            self._baro = self._sample_baro(state, cfg.baro)
-        if mag_up:
-            self._mag = self._sample_mag(state, cfg.mag)
-        if gps_up:
-            self._gps = self._sample_gps(time_us, cfg.gps)
-        return SensorReadings(
-            time_us, self._imu, self._baro, self._mag, self._gps, imu_up, baro_up, mag_up, gps_up
+        """Sample every due sensor from ground truth at sim time `time_us` (integer µs).
+
+        `state`: a `VehicleState` or the physics' live `VehicleView` (the numbers are read
+        during the call; the latency buffer keeps its own copies).
+        """
+        tp = type(state)
+        if tp is VehicleView:
+            buf = state.buf
+        else:
+            buf = getattr(state, "_buf", None) if tp is VehicleState else None
+            if buf is None:
+                buf = self._pack_truth(state)
+        if type(time_us) is not int:
+            time_us = int(time_us)
+        flags, ax, ay, az, gx, gy, gz = _sample_kernel(buf, time_us, self._f, self._ist, self._hist)
+        if flags & _F_IMU:
+            self._imu = _imu_reading((ax, ay, az), (gx, gy, gz))
+        if flags & _F_SLOW:
+            self._slow_sensors(flags, time_us)
+        return _readings(
+            time_us,
+            self._imu,
+            self._baro,
+            self._mag,
+            self._gps,
+            flags & _F_IMU != 0,
+            flags & _F_BARO != 0,
+            flags & _F_MAG != 0,
+            flags & _F_GPS != 0,
         )
 
-    # --- IMU -------------------------------------------------------------------------------
-    def _normals(self, n: int) -> list[float]:
-        """n standard normal draws from the seeded rng, buffered (same sequence as one-by-one)."""
-        buf = self._normal_buf
-        i = self._normal_pos
-        if i + n > len(buf):
-            buf = self._normal_buf = self._rng.standard_normal(_NORMAL_BLOCK).tolist()
-            i = 0
-        self._normal_pos = i + n
-        return buf[i : i + n]
+    def _pack_truth(self, state: VehicleState) -> np.ndarray:
+        """The fields the sensors read, copied into the V_* layout (any VehicleState-like)."""
+        t = self._truth
+        t[L.V_POS : L.V_POS + 3] = state.pos_ned_m
+        t[L.V_VEL : L.V_VEL + 3] = state.vel_ned_m_s
+        t[L.V_QUAT : L.V_QUAT + 4] = state.q_wxyz
+        t[L.V_OMEGA : L.V_OMEGA + 3] = state.omega_frd_rad_s
+        t[L.V_SPECIFIC_FORCE : L.V_SPECIFIC_FORCE + 3] = state.specific_force_frd_m_s2
+        t[L.V_MOTOR_W : L.V_MOTOR_W + 4] = state.motor_omega_rad_s
+        return t
 
-    def _sample_imu(self, state: VehicleState, time_us: int, cfg: ImuConfig) -> ImuReading:
-        # plain floats: numpy's per-call overhead on 3-vectors dominates at 400 Hz
-        dt_s = 0.0 if self._last_imu_us is None else (time_us - self._last_imu_us) * 1e-6
-        self._last_imu_us = time_us
-        nz = self._normals(12)
-        ba = self._accel_bias
-        bg = self._gyro_bias
-        if dt_s > 0.0:
-            rt = math.sqrt(dt_s)
-            wa = cfg.accel_bias_walk_m_s2_rt_s * rt
-            wg = cfg.gyro_bias_walk_rad_s_rt_s * rt
-            for k in range(3):
-                ba[k] += nz[6 + k] * wa
-                bg[k] += nz[9 + k] * wg
-        w = state.motor_omega_rad_s.tolist()
-        omega_mean = 0.25 * (w[0] + w[1] + w[2] + w[3])
-        sigma_a = math.hypot(cfg.accel_noise_m_s2, cfg.vib_accel_m_s2_per_rad_s * omega_mean)
-        sigma_g = math.hypot(cfg.gyro_noise_rad_s, cfg.vib_gyro_rad_s_per_rad_s * omega_mean)
-        sf = state.specific_force_frd_m_s2.tolist()
-        om = state.omega_frd_rad_s.tolist()
-        lim_a = ACCEL_RANGE_M_S2
-        lim_g = GYRO_RANGE_RAD_S
-        accel = tuple(min(lim_a, max(-lim_a, sf[k] + ba[k] + nz[k] * sigma_a)) for k in range(3))
-        gyro = tuple(min(lim_g, max(-lim_g, om[k] + bg[k] + nz[3 + k] * sigma_g)) for k in range(3))
-        return ImuReading(accel, gyro)  # type: ignore[arg-type]
+    def _slow_sensors(self, flags: int, time_us: int) -> None:
+        """Readings of the slower sensors from the kernel's output vector; buffer upkeep."""
+        if flags & (_F_BARO | _F_MAG | _F_GPS):
+            o = self._out.tolist()
+            if flags & _F_BARO:
+                self._baro = BaroReading(o[_O_PRESSURE], o[_O_BARO_ALT], o[_O_TEMP])
+            if flags & _F_MAG:
+                self._mag = MagReading((o[_O_MAG], o[_O_MAG + 1], o[_O_MAG + 2]))
+            if flags & _F_GPS:
+                self._gps = self._gps_reading(o, time_us)
+        if flags & _F_REFILL:
+            self._refill_normals()
+        if flags & _F_HIST_FULL:
+            self._grow_history()
 
-    @property
-    def accel_bias_frd_m_s2(self) -> np.ndarray:
-        """Current accelerometer bias (m/s^2, FRD) — truth, for tests and logs."""
-        return np.array(self._accel_bias)
-
-    @property
-    def gyro_bias_frd_rad_s(self) -> np.ndarray:
-        """Current gyro bias (rad/s, FRD) — truth, for tests and logs."""
-        return np.array(self._gyro_bias)
-
-    # --- barometer -------------------------------------------------------------------------
-    def _sample_baro(self, state: VehicleState, cfg: BaroConfig) -> BaroReading:
-        alt_true_m = self.home.alt_amsl_m - float(state.pos_ned_m[2])
-        alt_m = alt_true_m + float(self._rng.standard_normal()) * cfg.alt_noise_m
-        temp_c = isa_temperature_c(alt_true_m)
-        if cfg.temperature_noise_c > 0.0:
-            temp_c += float(self._rng.standard_normal()) * cfg.temperature_noise_c
-        return BaroReading(isa_pressure_pa(alt_m), alt_m, temp_c)
-
-    # --- magnetometer ----------------------------------------------------------------------
-    def _sample_mag(self, state: VehicleState, cfg: MagConfig) -> MagReading:
-        field_frd = rotate_world_to_body(state.q_wxyz, self.mag_field_ned_gauss)
-        field_frd = field_frd + self._rng.standard_normal(3) * cfg.noise_gauss
-        return MagReading((float(field_frd[0]), float(field_frd[1]), float(field_frd[2])))
-
-    # --- GPS -------------------------------------------------------------------------------
-    def _record_history(self, state: VehicleState, time_us: int, cfg: GpsConfig) -> None:
-        hist = self._history
-        # copies: `state` may be the physics' live view, refilled at the next step
-        hist.append((time_us, state.pos_ned_m.copy(), state.vel_ned_m_s.copy()))
-        keep_from_us = time_us - int(cfg.lag_ms * 1000.0) - 1
-        while len(hist) > 1 and hist[1][0] <= keep_from_us:
-            hist.popleft()
-
-    def _delayed_truth(self, time_us: int, lag_ms: float) -> tuple[int, np.ndarray, np.ndarray]:
-        target_us = time_us - round(lag_ms * 1000.0)
-        best = self._history[0]
-        for entry in self._history:
-            if entry[0] > target_us:
-                break
-            best = entry
-        return best
-
-    def _sample_gps(self, time_us: int, cfg: GpsConfig) -> GpsReading:
-        rng = self._rng
-        dt_s = 0.0 if self._last_gps_us is None else (time_us - self._last_gps_us) * 1e-6
-        self._last_gps_us = time_us
-        sigma = np.array([cfg.drift_h_m, cfg.drift_h_m, cfg.drift_v_m])
-        if not self._gps_drift_started:
-            self._gps_drift_ned_m = rng.standard_normal(3) * sigma
-            self._gps_drift_started = True
-        elif dt_s > 0.0:
-            a = math.exp(-dt_s / cfg.drift_tau_s)
-            self._gps_drift_ned_m = a * self._gps_drift_ned_m + rng.standard_normal(3) * (
-                sigma * math.sqrt(1.0 - a * a)
-            )
-        white = rng.standard_normal(6)
+    def _gps_reading(self, o: list[float], time_us: int) -> GpsReading:
+        cfg = self._config.gps
         if cfg.fix_lost:
             return GpsReading(
                 GPS_FIX_TYPE_NO_FIX, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0), math.inf, math.inf, 0, time_us
             )
-        measured_us, pos_ned, vel_ned = self._delayed_truth(time_us, cfg.lag_ms)
-        err = self._gps_drift_ned_m + white[0:3] * np.array(
-            [cfg.pos_noise_h_m, cfg.pos_noise_h_m, cfg.pos_noise_v_m]
-        )
-        geo = self.frame.ned_to_geodetic(pos_ned + err)
-        vel = vel_ned + white[3:6] * cfg.vel_noise_m_s
+        geo = self.frame.ned_to_geodetic(o[_O_GPS_POS : _O_GPS_POS + 3])
         return GpsReading(
             fix_type=GPS_FIX_TYPE_3D_FIX,
             lat_deg=geo.lat_deg,
             lon_deg=geo.lon_deg,
             alt_amsl_m=geo.alt_amsl_m,
-            vel_ned_m_s=(float(vel[0]), float(vel[1]), float(vel[2])),
+            vel_ned_m_s=(o[_O_GPS_VEL], o[_O_GPS_VEL + 1], o[_O_GPS_VEL + 2]),
             eph_m=cfg.eph_m,
             epv_m=cfg.epv_m,
             satellites=int(cfg.satellites),
-            measured_at_us=measured_us,
+            measured_at_us=int(o[_O_GPS_MEASURED_US]),
         )
+
+    def _refill_normals(self) -> None:
+        self._rng.standard_normal(out=self._normals)
+        self._ist[_I_NORMAL_POS] = 0
+
+    def _grow_history(self) -> None:
+        """Double the latency ring (unrolled, oldest first) when it is full."""
+        old = self._hist
+        rows = old.shape[0]
+        head = int(self._ist[_I_HIST_HEAD])
+        grown = np.zeros((2 * rows, _H_N))
+        grown[: rows - head] = old[head:]
+        grown[rows - head : rows] = old[:head]
+        self._hist = grown
+        self._ist[_I_HIST_HEAD] = 0
+
+    @property
+    def accel_bias_frd_m_s2(self) -> np.ndarray:
+        """Current accelerometer bias (m/s^2, FRD) — truth, for tests and logs."""
+        return self._st[_S_ACCEL_BIAS : _S_ACCEL_BIAS + 3].copy()
+
+    @property
+    def gyro_bias_frd_rad_s(self) -> np.ndarray:
+        """Current gyro bias (rad/s, FRD) — truth, for tests and logs."""
+        return self._st[_S_GYRO_BIAS : _S_GYRO_BIAS + 3].copy()
+
+
+# ---- the sample kernel: index constants of its arrays ------------------------------------
+_NEVER = -(2**62)  # "no sample yet" in the integer state
+# config vector (float64)
+_C_ACC_N, _C_GYR_N, _C_ACC_WALK, _C_GYR_WALK, _C_VIB_A, _C_VIB_G = range(6)
+_C_BARO_N, _C_TEMP_N, _C_MAG_N = 6, 7, 8
+_C_MAG_FIELD = 9  # 9..11 Earth field NED, gauss
+_C_HOME_ALT = 12  # home altitude AMSL, m
+_C_LAG_US = 13  # GPS latency, µs (rounded)
+_C_KEEP_US = 14  # latency buffer keeps rows newer than time - this, µs
+_C_DRIFT_H, _C_DRIFT_V, _C_DRIFT_TAU = 15, 16, 17
+_C_POS_H, _C_POS_V, _C_VEL_N = 18, 19, 20
+_C_N = 21
+# float state
+_S_ACCEL_BIAS = 0  # 0..2 accelerometer bias, FRD m/s^2
+_S_GYRO_BIAS = 3  # 3..5 gyro bias, FRD rad/s
+_S_GPS_DRIFT = 6  # 6..8 GPS Gauss-Markov error, NED m
+_S_N = 9
+# integer state (int64)
+_I_NEXT = 0  # 0..3 next sample time of imu, baro, mag, gps, µs
+_I_PERIOD = 4  # 4..7 sample periods, µs
+_I_LAST_IMU = 8
+_I_LAST_GPS = 9
+_I_DRIFT_STARTED = 10
+_I_NORMAL_POS = 11  # next unused entry of the normal block
+_I_HIST_HEAD = 12  # oldest row of the latency ring
+_I_HIST_COUNT = 13
+_I_N = 14
+# latency ring rows: time_us, pos NED (3), vel NED (3)
+_H_N = 7
+_HIST_START_ROWS = 256
+# output vector of the slower sensors
+_O_PRESSURE, _O_BARO_ALT, _O_TEMP = 0, 1, 2
+_O_MAG = 3  # 3..5 field FRD, gauss
+_O_GPS_MEASURED_US = 6
+_O_GPS_POS = 7  # 7..9 reported NED position (truth lag_ms ago + error), m
+_O_GPS_VEL = 10  # 10..12 reported NED velocity, m/s
+_O_N = 13
+# result flags
+_F_IMU, _F_BARO, _F_MAG, _F_GPS, _F_REFILL, _F_HIST_FULL = 1, 2, 4, 8, 16, 32
+_F_SLOW = _F_BARO | _F_MAG | _F_GPS | _F_REFILL | _F_HIST_FULL
+_NORMALS_PER_CALL_MAX = 27  # IMU 12 + baro 2 + mag 3 + GPS 9, plus one spare
+_NORMAL_BLOCK = 4096  # standard normals drawn per generator call
+# sections of the one float vector
+_F_CFG = 0
+_F_ST = _F_CFG + _C_N
+_F_OUT = _F_ST + _S_N
+_F_NORMALS = _F_OUT + _O_N
+_F_N = _F_NORMALS + _NORMAL_BLOCK
+
+
+@njit(cache=True)
+def _due(ist, k: int, time_us: int) -> bool:
+    """`SampleSchedule.due` on the integer state: slot k (imu, baro, mag, gps)."""
+    nxt = ist[_I_NEXT + k]
+    if time_us < nxt:
+        return False
+    nxt += ist[_I_PERIOD + k]
+    if nxt <= time_us:  # skipped slots: restart from now rather than burst
+        nxt = time_us + ist[_I_PERIOD + k]
+    ist[_I_NEXT + k] = nxt
+    return True
+
+
+@njit(cache=True)
+def _isa_pressure(alt_amsl_m: float) -> float:
+    h = min(alt_amsl_m, ISA_TROPOPAUSE_M)
+    return ISA_P0_PA * (1.0 - ISA_LAPSE_K_M * h / ISA_T0_K) ** ISA_EXPONENT
+
+
+@njit(cache=True)
+def _clip(v: float, lim: float) -> float:
+    return min(lim, max(-lim, v))
+
+
+@njit(cache=True)
+def _sample_kernel(truth, time_us, f, ist, hist):
+    """One `SensorSuite.sample`: schedules, latency ring, IMU and the due slower sensors.
+
+    `truth`: the V_* vector (layout.N_VIEW); `f`: config | float state | out | normals (the
+    _F_* sections). Returns (flags, accel x y z, gyro x y z); the baro / mag / GPS numbers go
+    to `out` (see the _O_* indices). Normals are taken from ist[_I_NORMAL_POS] on; the
+    _F_REFILL flag asks for a new block.
+    """
+    cfg = f[_F_CFG : _F_CFG + _C_N]
+    st = f[_F_ST : _F_ST + _S_N]
+    out = f[_F_OUT : _F_OUT + _O_N]
+    normals = f[_F_NORMALS:]
+    flags = 0
+    imu_up = _due(ist, 0, time_us)
+    baro_up = _due(ist, 1, time_us)
+    mag_up = _due(ist, 2, time_us)
+    gps_up = _due(ist, 3, time_us)
+    # latency ring: append this truth, drop rows older than the lag (keep one before it)
+    rows = hist.shape[0]
+    head = ist[_I_HIST_HEAD]
+    count = ist[_I_HIST_COUNT]
+    r = (head + count) % rows
+    hist[r, 0] = time_us
+    for k in range(3):
+        hist[r, 1 + k] = truth[L.V_POS + k]
+        hist[r, 4 + k] = truth[L.V_VEL + k]
+    count += 1
+    keep_from_us = time_us - cfg[_C_KEEP_US]
+    while count > 1 and hist[(head + 1) % rows, 0] <= keep_from_us:
+        head = (head + 1) % rows
+        count -= 1
+    ist[_I_HIST_HEAD] = head
+    ist[_I_HIST_COUNT] = count
+    if count == rows:
+        flags |= _F_HIST_FULL
+    pos = ist[_I_NORMAL_POS]
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    gx = 0.0
+    gy = 0.0
+    gz = 0.0
+    if imu_up:
+        flags |= _F_IMU
+        last = ist[_I_LAST_IMU]
+        dt_s = 0.0 if last == _NEVER else (time_us - last) * 1e-6
+        ist[_I_LAST_IMU] = time_us
+        if dt_s > 0.0:
+            rt = math.sqrt(dt_s)
+            wa = cfg[_C_ACC_WALK] * rt
+            wg = cfg[_C_GYR_WALK] * rt
+            for k in range(3):
+                st[_S_ACCEL_BIAS + k] += normals[pos + 6 + k] * wa
+                st[_S_GYRO_BIAS + k] += normals[pos + 9 + k] * wg
+        w_mean = 0.25 * (
+            truth[L.V_MOTOR_W]
+            + truth[L.V_MOTOR_W + 1]
+            + truth[L.V_MOTOR_W + 2]
+            + truth[L.V_MOTOR_W + 3]
+        )
+        sigma_a = math.hypot(cfg[_C_ACC_N], cfg[_C_VIB_A] * w_mean)
+        sigma_g = math.hypot(cfg[_C_GYR_N], cfg[_C_VIB_G] * w_mean)
+        sf = L.V_SPECIFIC_FORCE
+        om = L.V_OMEGA
+        lim_a = ACCEL_RANGE_M_S2
+        lim_g = GYRO_RANGE_RAD_S
+        ax = _clip(truth[sf] + st[_S_ACCEL_BIAS] + normals[pos] * sigma_a, lim_a)
+        ay = _clip(truth[sf + 1] + st[_S_ACCEL_BIAS + 1] + normals[pos + 1] * sigma_a, lim_a)
+        az = _clip(truth[sf + 2] + st[_S_ACCEL_BIAS + 2] + normals[pos + 2] * sigma_a, lim_a)
+        gx = _clip(truth[om] + st[_S_GYRO_BIAS] + normals[pos + 3] * sigma_g, lim_g)
+        gy = _clip(truth[om + 1] + st[_S_GYRO_BIAS + 1] + normals[pos + 4] * sigma_g, lim_g)
+        gz = _clip(truth[om + 2] + st[_S_GYRO_BIAS + 2] + normals[pos + 5] * sigma_g, lim_g)
+        pos += 12
+    if baro_up:
+        flags |= _F_BARO
+        alt_true_m = cfg[_C_HOME_ALT] - truth[L.V_POS + 2]
+        alt_m = alt_true_m + normals[pos] * cfg[_C_BARO_N]
+        pos += 1
+        temp_c = ISA_T0_K - ISA_LAPSE_K_M * min(alt_true_m, ISA_TROPOPAUSE_M) - 273.15
+        if cfg[_C_TEMP_N] > 0.0:
+            temp_c += normals[pos] * cfg[_C_TEMP_N]
+            pos += 1
+        out[_O_PRESSURE] = _isa_pressure(alt_m)
+        out[_O_BARO_ALT] = alt_m
+        out[_O_TEMP] = temp_c
+    if mag_up:
+        flags |= _F_MAG
+        qw = truth[L.V_QUAT]
+        qx = truth[L.V_QUAT + 1]
+        qy = truth[L.V_QUAT + 2]
+        qz = truth[L.V_QUAT + 3]
+        vx = cfg[_C_MAG_FIELD]
+        vy = cfg[_C_MAG_FIELD + 1]
+        vz = cfg[_C_MAG_FIELD + 2]
+        bx = (
+            (1 - 2 * (qy * qy + qz * qz)) * vx
+            + 2 * (qx * qy + qw * qz) * vy
+            + 2 * (qx * qz - qw * qy) * vz
+        )
+        by = (
+            2 * (qx * qy - qw * qz) * vx
+            + (1 - 2 * (qx * qx + qz * qz)) * vy
+            + 2 * (qy * qz + qw * qx) * vz
+        )
+        bz = (
+            2 * (qx * qz + qw * qy) * vx
+            + 2 * (qy * qz - qw * qx) * vy
+            + (1 - 2 * (qx * qx + qy * qy)) * vz
+        )
+        n = cfg[_C_MAG_N]
+        out[_O_MAG] = bx + normals[pos] * n
+        out[_O_MAG + 1] = by + normals[pos + 1] * n
+        out[_O_MAG + 2] = bz + normals[pos + 2] * n
+        pos += 3
+    if gps_up:
+        flags |= _F_GPS
+        last = ist[_I_LAST_GPS]
+        dt_s = 0.0 if last == _NEVER else (time_us - last) * 1e-6
+        ist[_I_LAST_GPS] = time_us
+        for k in range(3):
+            sigma = cfg[_C_DRIFT_V] if k == 2 else cfg[_C_DRIFT_H]
+            if ist[_I_DRIFT_STARTED] == 0:
+                st[_S_GPS_DRIFT + k] = normals[pos + k] * sigma
+            elif dt_s > 0.0:
+                a = math.exp(-dt_s / cfg[_C_DRIFT_TAU])
+                st[_S_GPS_DRIFT + k] = a * st[_S_GPS_DRIFT + k] + normals[pos + k] * (
+                    sigma * math.sqrt(1.0 - a * a)
+                )
+        ist[_I_DRIFT_STARTED] = 1
+        pos += 3
+        # the newest truth row at or before time - lag
+        target_us = time_us - cfg[_C_LAG_US]
+        best = head
+        for j in range(count):
+            row = (head + j) % rows
+            if hist[row, 0] > target_us:
+                break
+            best = row
+        out[_O_GPS_MEASURED_US] = hist[best, 0]
+        for k in range(3):
+            white = cfg[_C_POS_V] if k == 2 else cfg[_C_POS_H]
+            out[_O_GPS_POS + k] = hist[best, 1 + k] + (
+                st[_S_GPS_DRIFT + k] + normals[pos + k] * white
+            )
+            out[_O_GPS_VEL + k] = hist[best, 4 + k] + normals[pos + 3 + k] * cfg[_C_VEL_N]
+        pos += 6
+    ist[_I_NORMAL_POS] = pos
+    if pos + _NORMALS_PER_CALL_MAX > normals.shape[0]:
+        flags |= _F_REFILL
+    return flags, ax, ay, az, gx, gy, gz
 
 
 def rotate_world_to_body(q_wxyz: np.ndarray, v_world: np.ndarray) -> np.ndarray:
@@ -489,7 +715,44 @@ def rotate_world_to_body(q_wxyz: np.ndarray, v_world: np.ndarray) -> np.ndarray:
     )
 
 
-_NORMAL_BLOCK = 4096
+# Fast constructors of the two readings built on every sample (400 Hz per vehicle): the same
+# objects as `ImuReading(...)` / `SensorReadings(...)`, with the frozen slots set directly
+# instead of through the generated `object.__setattr__` calls.
+_new = object.__new__
+_set_accel, _set_gyro = (getattr(ImuReading, n).__set__ for n in ImuReading.__dataclass_fields__)
+(
+    _set_time_us,
+    _set_imu,
+    _set_baro,
+    _set_mag,
+    _set_gps,
+    _set_imu_up,
+    _set_baro_up,
+    _set_mag_up,
+    _set_gps_up,
+) = (getattr(SensorReadings, n).__set__ for n in SensorReadings.__dataclass_fields__)
+
+
+def _imu_reading(accel: tuple, gyro: tuple) -> ImuReading:
+    r = _new(ImuReading)
+    _set_accel(r, accel)
+    _set_gyro(r, gyro)
+    return r
+
+
+def _readings(time_us, imu, baro, mag, gps, imu_up, baro_up, mag_up, gps_up) -> SensorReadings:
+    r = _new(SensorReadings)
+    _set_time_us(r, time_us)
+    _set_imu(r, imu)
+    _set_baro(r, baro)
+    _set_mag(r, mag)
+    _set_gps(r, gps)
+    _set_imu_up(r, imu_up)
+    _set_baro_up(r, baro_up)
+    _set_mag_up(r, mag_up)
+    _set_gps_up(r, gps_up)
+    return r
+
 
 _FIELD_CACHE: dict[tuple[float, float, float, float], np.ndarray] = {}
 

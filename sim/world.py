@@ -30,7 +30,9 @@ from dataclasses import replace
 from typing import Protocol
 
 import numpy as np
+from numba import njit
 
+from sim.physics import layout as L
 from sim.physics.state import VehicleState
 from sim.physics.view import VehicleView
 from sim.sensors import SensorReadings, SensorSuite
@@ -63,6 +65,7 @@ class VehicleModelLike(Protocol):
 #: 200 rad/s is far beyond any multirotor airframe yet well before RK4 at 1 kHz goes unstable
 #: on the stiffest stock airframe (crazyflie), so a legitimate flight never trips it.
 BODY_RATE_LIMIT_RAD_S = 200.0
+_RATE_LIMIT_SQ = BODY_RATE_LIMIT_RAD_S**2
 
 
 def report_divergence_to_stderr(time_us: int, count: int) -> None:
@@ -109,6 +112,23 @@ def state_diverged(state: Truth) -> bool:
         return True
     omega = state.omega_frd_rad_s
     return float(np.dot(omega, omega)) > BODY_RATE_LIMIT_RAD_S**2
+
+
+@njit(cache=True)
+def _view_health(buf, rate_limit_sq: float):
+    """(diverged, battery_a, battery_v) of a view vector: `state_diverged` in one pass.
+
+    Diverged = a non-finite number anywhere in `buf` or |body rate|^2 > rate_limit_sq.
+    """
+    finite = True
+    for k in range(buf.shape[0]):
+        if not math.isfinite(buf[k]):
+            finite = False
+    p = buf[L.V_OMEGA]
+    q = buf[L.V_OMEGA + 1]
+    r = buf[L.V_OMEGA + 2]
+    diverged = not finite or p * p + q * q + r * r > rate_limit_sq
+    return diverged, buf[L.V_BATT_I], buf[L.V_BATT_V]
 
 
 def substeps_per_step(physics_rate_hz: float, step_us: int) -> int:
@@ -222,11 +242,19 @@ class SimWorld:
                     f"motor_cmd_norm must be 4 numbers, got {motor_cmd_norm!r}"
                 ) from exc
             view = self._view
-            self.model.advance_fast(cmd, dt_s, view.buf)
+            buf = view.buf
+            self.model.advance_fast(cmd, dt_s, buf)
+            self.steps += 1
+            diverged, current_a, voltage_v = _view_health(buf, _RATE_LIMIT_SQ)
+            if not diverged:
+                if math.isfinite(current_a):
+                    self.consumed_mah += current_a * dt_s / 3.6
+                    self.consumed_j += current_a * voltage_v * dt_s
+                return view, self.sensors.sample(view, self.steps * self.step_us)
             state = view
         else:
             state = self.model.advance(motor_cmd_norm, dt_s)
-        self.steps += 1
+            self.steps += 1
         self._state = state
         if state_diverged(state):
             self.divergences += 1

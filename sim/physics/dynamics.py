@@ -32,7 +32,7 @@ import numpy as np
 from numba import njit
 
 from sim.physics import layout as L
-from sim.physics.rotor_aero import rotor_loads
+from sim.physics.rotor_aero import rotor_constants, rotor_loads_with
 
 SQRT3 = math.sqrt(3.0)
 FT_PER_M = 1.0 / 0.3048
@@ -77,9 +77,10 @@ def dryden_sigma_scale(altitude_m: float, p):
     h_ft = min(max(altitude_m * FT_PER_M, 10.0), 1000.0)
     base = 0.177 + 0.000823 * h_ft
     sigma_w = 0.1 * p[L.P_TURB_W20]
-    sigma_uv = sigma_w / base**0.4
+    base_04 = base**0.4  # one pow: base^1.2 = (base^0.4)^3
+    sigma_uv = sigma_w / base_04
     l_w = h_ft / FT_PER_M
-    l_uv = h_ft / base**1.2 / FT_PER_M
+    l_uv = h_ft / (base_04 * base_04 * base_04) / FT_PER_M
     if p[L.P_TURB_SIGMA] > 0.0:
         sigma_uv = p[L.P_TURB_SIGMA]
     if p[L.P_TURB_SIGMA_W] > 0.0:
@@ -171,16 +172,17 @@ def derivative(x, u, p, dx, y) -> None:
     i_av = p[L.P_I_AVIONICS]
     k_e = p[L.P_KE]
     r_m = p[L.P_RM]
+    inv_rm = 1.0 / r_m
     l_m = p[L.P_LM]
     fric = p[L.P_FRICTION]
     dc = p[L.P_MOTOR_MODEL] < 0.5
-    cur = y[L.Y_MOTOR_I : L.Y_MOTOR_I + 4]  # motor currents live in the output vector
+    cur = L.Y_MOTOR_I  # motor currents live in the output vector: y[cur + i]
     v_batt = ocv
     if dc and l_m > 0.0:
         i_b = i_av
         for i in range(4):
-            cur[i] = max(x[L.X_MOTOR_I + i], 0.0)
-            i_b += u[i] * cur[i]
+            y[cur + i] = max(x[L.X_MOTOR_I + i], 0.0)
+            i_b += u[i] * y[cur + i]
         v_batt = max(ocv - r_b * i_b, 0.0)
     elif dc:
         # active set of conducting motors (bit i): a freewheeling ESC draws no current
@@ -188,13 +190,14 @@ def derivative(x, u, p, dx, y) -> None:
         for i in range(4):
             if u[i] > 0.0:
                 active |= 1 << i
+        g_b = r_b * inv_rm
         for _ in range(5):
             num = ocv - r_b * i_av
             den = 1.0
             for i in range(4):
                 if active & (1 << i):
-                    num += r_b * u[i] * k_e * x[L.X_MOTOR_W + i] / r_m
-                    den += r_b * u[i] * u[i] / r_m
+                    num += g_b * u[i] * k_e * x[L.X_MOTOR_W + i]
+                    den += g_b * u[i] * u[i]
             v_batt = max(num / den, 0.0)
             changed = False
             for i in range(4):
@@ -205,7 +208,7 @@ def derivative(x, u, p, dx, y) -> None:
                 break
         for i in range(4):
             conducting = active & (1 << i)
-            cur[i] = (u[i] * v_batt - k_e * x[L.X_MOTOR_W + i]) / r_m if conducting else 0.0
+            y[cur + i] = (u[i] * v_batt - k_e * x[L.X_MOTOR_W + i]) * inv_rm if conducting else 0.0
 
     # ---- rotor loads -------------------------------------------------------------------
     fx = 0.0
@@ -216,10 +219,12 @@ def derivative(x, u, p, dx, y) -> None:
     mz = 0.0
     h = p[L.P_ROTOR_H]
     j_r = p[L.P_JR]
+    inv_jr = 1.0 / j_r
     vrs_on = p[L.P_VRS_LOSS] > 0.0 or p[L.P_VRS_NOISE] > 0.0
     ge_on = p[L.P_GE] > 0.5 and p[L.P_GROUND] > 0.5
     omega_r = 0.0
     p_elec = 0.0
+    rc = rotor_constants(rho, p)  # density-dependent rotor constants, shared by the 4 rotors
     for i in range(4):
         rx = p[L.P_ROTOR_X + i]
         ry = p[L.P_ROTOR_Y + i]
@@ -234,8 +239,8 @@ def derivative(x, u, p, dx, y) -> None:
         # rotor height above the ground (world z of the hub), for ground effect
         hub_d = z + r20 * rx + r21 * ry + r22 * rz
         ge_height = p[L.P_GEAR_H] - (hub_d + h)
-        thrust, torque, hfx, hfy, rmx, rmy, v_i, _sev = rotor_loads(
-            w_i, hx, hy, hz, rho, p, vrs_on, x[L.X_VRS + i], ge_height, ge_on, p[L.P_GE_MAX]
+        thrust, torque, hfx, hfy, rmx, rmy, v_i, _sev = rotor_loads_with(
+            w_i, hx, hy, hz, rc, p, vrs_on, x[L.X_VRS + i], ge_height, ge_on, p[L.P_GE_MAX]
         )
         # force on the body at the hub: (hfx, hfy, -thrust)
         fx += hfx
@@ -252,19 +257,19 @@ def derivative(x, u, p, dx, y) -> None:
         if dc:
             if l_m > 0.0:
                 v_m = u[i] * v_batt
-                di = (v_m - r_m * cur[i] - k_e * w_i) / l_m
+                di = (v_m - r_m * y[cur + i] - k_e * w_i) / l_m
                 if x[L.X_MOTOR_I + i] <= 0.0 and di < 0.0:
                     di = 0.0
                 dx[L.X_MOTOR_I + i] = di
-            dw = (k_e * cur[i] - torque - fric * w_i) / j_r
-            reaction = k_e * cur[i] - fric * w_i
+            dw = (k_e * y[cur + i] - torque - fric * w_i) * inv_jr
+            reaction = k_e * y[cur + i] - fric * w_i
         else:
             w_ss = u[i] * p[L.P_WMAX]
             tau = p[L.P_TAU_UP] if w_ss > w_i else p[L.P_TAU_DOWN]
             dw = (w_ss - w_i) / tau
             reaction = torque + j_r * dw
-            cur[i] = max((reaction + fric * w_i) / k_e, 0.0)
-            p_elec += (k_e * w_i + r_m * cur[i]) * cur[i]
+            y[cur + i] = max((reaction + fric * w_i) / k_e, 0.0)
+            p_elec += (k_e * w_i + r_m * y[cur + i]) * y[cur + i]
         if w_i <= 0.0 and dw < 0.0:
             dw = 0.0
         dx[L.X_MOTOR_W + i] = dw
@@ -279,9 +284,9 @@ def derivative(x, u, p, dx, y) -> None:
     i_batt = i_av
     for i in range(4):
         if dc:
-            i_batt += u[i] * cur[i]
+            i_batt += u[i] * y[cur + i]
         elif v_batt > 0.0:
-            i_batt += (k_e * x[L.X_MOTOR_W + i] + r_m * cur[i]) * cur[i] / v_batt
+            i_batt += (k_e * x[L.X_MOTOR_W + i] + r_m * y[cur + i]) * y[cur + i] / v_batt
 
     # ---- body drag, disturbance W ------------------------------------------------------
     if p[L.P_CDA] > 0.0:
@@ -298,9 +303,10 @@ def derivative(x, u, p, dx, y) -> None:
     mz += p[L.P_DIST_M + 2]
 
     # ---- Newton: world acceleration ----------------------------------------------------
-    acc_n = (r00 * fx + r01 * fy + r02 * fz) / m
-    acc_e = (r10 * fx + r11 * fy + r12 * fz) / m
-    acc_d = (r20 * fx + r21 * fy + r22 * fz) / m + g
+    inv_m = 1.0 / m
+    acc_n = (r00 * fx + r01 * fy + r02 * fz) * inv_m
+    acc_e = (r10 * fx + r11 * fy + r12 * fz) * inv_m
+    acc_d = (r20 * fx + r21 * fy + r22 * fz) * inv_m + g
 
     # ---- Euler: body angular acceleration, eq. 24 with the rotor gyroscopic term ---------
     h_rz = -j_r * omega_r  # rotor angular momentum along FRD z
@@ -589,18 +595,36 @@ def view_into(x, u, p, work, v) -> None:
 
 
 @njit(cache=True)
-def advance_view_into(x, src, u, dt_s, n_steps, p, noise, work, v, fill_view) -> bool:
+def advance_view_into(x, src, u, dt_s, n_steps, p, noise, row0, work, v, fill_view):
     """The lockstep step in one call: load the command, n RK4 steps in place, fill the view.
 
-    `src`: the caller's 4 commands (copied, clipped, into u; False and nothing done if one is
-    not finite). `noise`: (>= n_steps, N_NOISE) standard normals; `work`: (6, N_WORK) scratch;
-    `v`: N_VIEW output, written only when `fill_view`. Same arithmetic as `advance_n` +
-    `outputs`, so the trajectory is bit-identical to the snapshot path.
+    `src`: the caller's 4 commands (copied, clipped, into u; nothing done if one is not
+    finite). `noise`: standard normals, rows row0 .. row0 + n_steps - 1 are used (one per
+    sub-step); `work`: (6, N_WORK) scratch; `v`: N_VIEW output, written only when
+    `fill_view`. Same arithmetic as `advance_n` + `outputs`, so the trajectory is bit-identical
+    to the snapshot path. Returns (ok, time_s, battery_v, battery_a, soc, on_ground): ok is
+    False for a non-finite command; the rest are v's scalars as Python numbers for the
+    snapshot (meaningful only when `fill_view`).
     """
     if not load_command(src, u):
-        return False
+        return False, 0.0, 0.0, 0.0, 0.0, False
     for k in range(n_steps):
-        step_into(x, u, dt_s, p, noise[k], work)
+        step_into(x, u, dt_s, p, noise[row0 + k], work)
     if fill_view:
         view_into(x, u, p, work, v)
-    return True
+        return (
+            True,
+            v[L.V_TIME],
+            v[L.V_BATT_V],
+            v[L.V_BATT_I],
+            v[L.V_BATT_SOC],
+            v[L.V_ON_GROUND] > 0.5,
+        )
+    return True, 0.0, 0.0, 0.0, 0.0, False
+
+
+@njit(cache=True)
+def view_scalars(x, u, p, work, v):
+    """`view_into`, returning v's scalars (time_s, battery_v, battery_a, soc, on_ground)."""
+    view_into(x, u, p, work, v)
+    return v[L.V_TIME], v[L.V_BATT_V], v[L.V_BATT_I], v[L.V_BATT_SOC], v[L.V_ON_GROUND] > 0.5

@@ -32,8 +32,10 @@ thrust of an ideally twisted blade, where lambda = (V_c + v_i) / (w R) is the ac
 ratio and lambda_0 the hover one; theta - lambda_0 = 4 C_T / (sigma a). In hover in still air
 lambda = lambda_0 and the correction is exactly 1. T and v_i are solved together: in climb
 and level flight by one Newton iteration on the combined Glauert/blade-element equation
-(`_solve_thrust_climb`), in descent by a bracketed Newton/secant iteration on T
-(`_solve_thrust`); both deterministic with capped step counts. Torque:
+(`_solve_thrust_climb`), in descent by a bracketed Newton iteration on T with the analytic
+slope of the axial/empirical inflow (`_solve_thrust`; secant steps where the Glauert blend
+rules, mu > 0.6); both deterministic with capped step counts, stopping as soon as the next
+step would be below the tolerance (quadratic convergence: about 3 steps). Torque:
 Q = d w^2 (rho / rho_ref) + (T (V_c + v_i) - T_0 v_0) / w, the hover torque plus the change of
 ideal induced/climb power.
 """
@@ -57,7 +59,10 @@ MU_GLAUERT_LO = 0.6  # descent: below this in-plane ratio the axial empirical mo
 MU_GLAUERT_HI = 1.2  # descent: above this the Glauert solution rules
 MU_VRS_FADE = 0.6  # the VRS thrust loss / noise fade out by this in-plane ratio
 NEWTON_STEPS = 12  # at most; stops earlier once converged to 1e-13
-THRUST_STEPS = 8  # at most; stops earlier once converged to 1e-12 of the hover thrust
+THRUST_STEPS = 12  # at most; stops earlier once converged to 1e-12 of the hover thrust
+# Newton (quadratic) steps are accepted once a step is below this fraction of the scale: the
+# error left after it is ~ (step / scale)^2 <= 1e-14 of it, the iterations' 1e-13 / 1e-12.
+NEWTON_ACCEPT = 1e-7
 OMEGA_EPS_RAD_S = 1e-6
 
 
@@ -169,28 +174,68 @@ def ground_effect_gain(
     """
     if height_m <= 0.0:
         return max_gain
-    k = radius_m / (4.0 * height_m)
-    k = k * k
+    # k = (R / 4z)^2 / (1 + (V / v_i)^2) = R^2 v_i^2 / (16 z^2 (v_i^2 + V^2)): one division
+    r2 = radius_m * radius_m
+    z2 = 16.0 * height_m * height_m
     if v_i_m_s > 0.0:
-        ratio = inplane_m_s / v_i_m_s
-        k = k / (1.0 + ratio * ratio)
+        vi2 = v_i_m_s * v_i_m_s
+        k = r2 * vi2 / (z2 * (vi2 + inplane_m_s * inplane_m_s))
+    else:
+        k = r2 / z2
     if k >= 1.0 - 1.0 / max_gain:
         return max_gain
     return 1.0 / (1.0 - k)
 
 
 @njit(cache=True)
-def _thrust_residual(thrust, t0, v_c, v_inplane, tip_speed, two_rho_a, theta, margin0):
-    """F(T) = T - T_bet(lambda(v_i(T))) and v_i: zero at the consistent thrust."""
-    t_iter = max(thrust, 1e-6 * t0)
-    v_h = math.sqrt(t_iter / two_rho_a)  # eq. 15
-    v_i = v_h * induced_velocity_ratio(v_c / v_h, v_inplane / v_h)
-    lam = (v_c + v_i) / tip_speed
-    return thrust - t0 * (theta - lam) / margin0, v_i
+def axial_induced_slope(x: float) -> float:
+    """d(v_i / V_h) / dx of `axial_induced_ratio` for x < 0 (VRS, blend and windmill)."""
+    d_poly = VRS_K1 + x * (2.0 * VRS_K2 + x * (3.0 * VRS_K3 + x * 4.0 * VRS_K4))
+    if x >= WINDMILL_BLEND_HI:
+        return d_poly
+    root = math.sqrt(max(0.25 * x * x - 1.0, 0.0))
+    d_wind = -0.5 - 0.25 * x / root if root > 0.0 else -math.inf
+    if x <= WINDMILL_BLEND_LO:
+        return d_wind
+    span = WINDMILL_BLEND_HI - WINDMILL_BLEND_LO
+    t = (x - WINDMILL_BLEND_LO) / span
+    w = smoothstep(t)
+    dw = 6.0 * t * (1.0 - t) / span
+    return dw * (vrs_polynomial_ratio(x) - windmill_ratio(x)) + w * d_poly + (1.0 - w) * d_wind
 
 
 @njit(cache=True)
-def _solve_thrust_climb(t0, v_c, v_inplane, tip_speed, two_rho_a, theta, margin0):
+def _thrust_residual(thrust, t0, v_c, v_inplane, inv_tip, inv_two_rho_a, theta, inv_margin0):
+    """F(T) = T - T_bet(lambda(v_i(T))), v_i, and dv_i/dT (NaN where only a secant is known).
+
+    Zero at the consistent thrust. dv_i/dT is analytic for descent (v_c < 0) below the
+    Glauert blend (mu <= MU_GLAUERT_LO), where v_i = V_h r(x) G(mu) with r the axial ratio and
+    G the level-flight Glauert reduction (G^4 + mu^2 G^2 = 1):
+    dv_i/dV_h = G (r - x r'(x)) + r mu^2 G / (2 G^2 + mu^2), dV_h/dT = 1 / (4 rho A V_h).
+    """
+    t_iter = max(thrust, 1e-6 * t0)
+    v_h = math.sqrt(t_iter * inv_two_rho_a)  # eq. 15
+    inv_vh = 1.0 / v_h
+    x = v_c * inv_vh
+    mu = v_inplane * inv_vh
+    if x < 0.0 and mu <= MU_GLAUERT_LO:
+        g = 1.0 if mu == 0.0 else glauert_induced_ratio(0.0, mu)
+        r = axial_induced_ratio(x)
+        v_i = v_h * (r * g)
+        dvi_dt = math.nan
+        if thrust > 1e-6 * t0:
+            m2 = mu * mu
+            dvi_dvh = g * (r - x * axial_induced_slope(x)) + r * m2 * g / (2.0 * g * g + m2)
+            dvi_dt = dvi_dvh * 0.5 * inv_two_rho_a * inv_vh
+    else:
+        v_i = v_h * induced_velocity_ratio(x, mu)
+        dvi_dt = math.nan
+    f = thrust - t0 * (theta - (v_c + v_i) * inv_tip) * inv_margin0
+    return f, v_i, dvi_dt
+
+
+@njit(cache=True)
+def _solve_thrust_climb(t0, v_h0, v_c, v_inplane, inv_tip, inv_two_rho_a, theta, inv_margin0):
     """Climb / level / forward flight (V_c >= 0): one Newton iteration on v_i directly.
 
     Glauert (eq. 25) and the blade-element thrust combine into
@@ -198,42 +243,52 @@ def _solve_thrust_climb(t0, v_c, v_inplane, tip_speed, two_rho_a, theta, margin0
     convex and increasing in v with F(v_h0) >= 0, so Newton from the hover value v_h0 falls
     monotonically onto the unique root. Still air hover returns (t0, v_h0) exactly.
     """
-    v_h0 = math.sqrt(t0 / two_rho_a)
     if v_c == 0.0 and v_inplane == 0.0:
         return t0, v_h0
-    k = t0 / (margin0 * two_rho_a)
+    k = t0 * inv_margin0 * inv_two_rho_a
+    k_tip = k * inv_tip
+    v2 = v_inplane * v_inplane
     v = v_h0
+    accept = NEWTON_ACCEPT * v_h0  # error after such a step: ~ step^2 / (2 v) <= 5e-15 v
     for _ in range(NEWTON_STEPS):
         s = v_c + v
-        big_s = math.sqrt(v_inplane * v_inplane + s * s)
-        f = v * big_s - k * (theta - s / tip_speed)
-        df = big_s + v * s / big_s + k / tip_speed
-        v_new = max(v - f / df, 0.0)
-        if abs(v_new - v) <= 1e-13 * v_h0:
+        s2 = v2 + s * s
+        big_s = math.sqrt(s2)
+        f = v * big_s - k * (theta - s * inv_tip)
+        # f / f', f' = S + v s / S + k / wR
+        v_new = max(v - f * big_s / (s2 + v * s + k_tip * big_s), 0.0)
+        if abs(v_new - v) <= accept:
             v = v_new
             break
         v = v_new
-    return t0 * (theta - (v_c + v) / tip_speed) / margin0, v
+    return t0 * (theta - (v_c + v) * inv_tip) * inv_margin0, v
 
 
 @njit(cache=True)
-def _solve_thrust(t0, v_c, v_inplane, tip_speed, two_rho_a, theta, margin0):
+def _solve_thrust(t0, v_h0, v_c, v_inplane, inv_tip, inv_two_rho_a, theta, inv_margin0):
     """Thrust consistent with blade-element inflow and momentum-theory induced velocity.
 
-    Safeguarded Newton/secant on F(T) = T - t0 (theta - lambda(T)) / (theta - lambda_0),
-    bracketed by [0, t0 (theta - V_c / wR) / margin0] (v_i >= 0 bounds lambda below).
-    The first slope is analytic (exact for Glauert inflow in climb / level flight), later
-    ones are secants. At most THRUST_STEPS steps, stopping once |dT| < 1e-12 t0.
+    Safeguarded Newton on F(T) = T - t0 (theta - lambda(T)) / (theta - lambda_0), bracketed
+    by [0, t0 (theta - V_c / wR) / margin0] (v_i >= 0 bounds lambda below). The slope is
+    analytic where `_thrust_residual` knows it (axial/empirical inflow), else a secant (the
+    first one from the hover scaling v_i ~ sqrt(T)). At most THRUST_STEPS steps; a Newton step
+    below NEWTON_ACCEPT t0 is the last (T and v_i taken at its end, v_i to first order: both
+    within ~1e-14 of the root), a secant step below 1e-12 t0 too.
     Exactly t0 in hover in still air (F(t0) == 0 there). Returns (thrust, v_i).
     """
-    hi = t0 * (theta - v_c / tip_speed) / margin0
+    hi = t0 * (theta - v_c * inv_tip) * inv_margin0
     if hi <= 0.0:
         return 0.0, 0.0  # climbing faster than the blades can push air: no thrust
     if v_c >= 0.0:
-        return _solve_thrust_climb(t0, v_c, v_inplane, tip_speed, two_rho_a, theta, margin0)
+        return _solve_thrust_climb(
+            t0, v_h0, v_c, v_inplane, inv_tip, inv_two_rho_a, theta, inv_margin0
+        )
     lo = 0.0
     thrust = min(t0, hi)
-    f, v_i = _thrust_residual(thrust, t0, v_c, v_inplane, tip_speed, two_rho_a, theta, margin0)
+    f, v_i, dvi_dt = _thrust_residual(
+        thrust, t0, v_c, v_inplane, inv_tip, inv_two_rho_a, theta, inv_margin0
+    )
+    k_slope = t0 * inv_margin0 * inv_tip  # dF/dT = 1 + k_slope dv_i/dT
     t_prev = -1.0
     f_prev = 0.0
     for _ in range(THRUST_STEPS):
@@ -243,28 +298,106 @@ def _solve_thrust(t0, v_c, v_inplane, tip_speed, two_rho_a, theta, margin0):
             hi = thrust
         else:
             lo = thrust
-        if t_prev >= 0.0 and f != f_prev:
+        newton = dvi_dt == dvi_dt  # not NaN: analytic slope
+        if newton:
+            slope = 1.0 + k_slope * dvi_dt
+        elif t_prev >= 0.0 and f != f_prev:
             slope = (f - f_prev) / (thrust - t_prev)
+        else:  # the hover scaling v_i ~ sqrt(T)
+            slope = 1.0 + k_slope * v_i / (2.0 * max(thrust, 1e-6 * t0))
+        if slope > 0.0:
+            t_new = thrust - f / slope
         else:
-            t_iter = max(thrust, 1e-6 * t0)
-            if v_c >= 0.0:  # Glauert: d v_i / dT = 1 / (2 rho A (S + v_i (V_c + v_i) / S))
-                s = v_c + v_i
-                big_s = math.sqrt(v_inplane * v_inplane + s * s)
-                dvi = 1.0 / (two_rho_a * (big_s + v_i * s / big_s))
-            else:  # descent: the hover scaling v_i ~ sqrt(T)
-                dvi = v_i / (2.0 * t_iter)
-            slope = 1.0 + t0 / margin0 * dvi / tip_speed
-        t_new = thrust - f / slope if slope > 0.0 else 0.5 * (lo + hi)
-        if not (lo < t_new < hi):
+            t_new = 0.5 * (lo + hi)
+            newton = False
+        step = t_new - thrust
+        if newton and abs(step) <= NEWTON_ACCEPT * t0:
+            return t_new, v_i + dvi_dt * step
+        converged = abs(step) <= 1e-12 * t0
+        # safeguard: a step leaving the bracket bisects it, unless it is already below the
+        # tolerance (a sub-ulp secant step can sit on the bracket's edge; bisecting then
+        # would throw the converged thrust away)
+        if not converged and not (lo < t_new < hi):
             t_new = 0.5 * (lo + hi)
         t_prev = thrust
         f_prev = f
-        converged = abs(t_new - thrust) <= 1e-12 * t0
         thrust = t_new
-        f, v_i = _thrust_residual(thrust, t0, v_c, v_inplane, tip_speed, two_rho_a, theta, margin0)
+        f, v_i, dvi_dt = _thrust_residual(
+            thrust, t0, v_c, v_inplane, inv_tip, inv_two_rho_a, theta, inv_margin0
+        )
         if converged:
             break
     return thrust, v_i
+
+
+@njit(cache=True)
+def rotor_constants(rho: float, p):
+    """Per-evaluation constants of the rotor model at air density rho (kg/m^3), all rotors.
+
+    Returns (rho_ratio, 1 / (2 rho A), c_vh, 1 / margin0, 1 / R): the hover induced velocity
+    is v_h0 = c_vh w (eq. 15 with T = b w^2 rho_ratio), so lambda_0 = c_vh / R and the
+    blade-element margin theta - lambda_0 do not depend on the rotor speed.
+    """
+    rho_ratio = rho / p[L.P_RHO_REF]
+    inv_two_rho_a = 1.0 / (2.0 * rho * p[L.P_AREA])
+    c_vh = math.sqrt(p[L.P_B] * rho_ratio * inv_two_rho_a)
+    inv_r = 1.0 / p[L.P_RADIUS]
+    inv_margin0 = 1.0 / (p[L.P_THETA] - c_vh * inv_r)
+    return rho_ratio, inv_two_rho_a, c_vh, inv_margin0, inv_r
+
+
+@njit(cache=True)
+def rotor_loads_with(
+    omega: float,
+    vx: float,
+    vy: float,
+    vz: float,
+    rc,
+    p,
+    vrs_on: bool,
+    vrs_noise: float,
+    ge_height_m: float,
+    ge_on: bool,
+    ge_max: float,
+):
+    """`rotor_loads` with the density-dependent constants `rc` = `rotor_constants(rho, p)`
+    computed once for all four rotors (the derivative's hot path)."""
+    if omega < OMEGA_EPS_RAD_S:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    rho_ratio, inv_two_rho_a, c_vh, inv_margin0, inv_r = rc
+    w2 = omega * omega
+    inv_w = 1.0 / omega
+    t0 = p[L.P_B] * w2 * rho_ratio  # eq. 8 thrust in hover, still air
+    q0 = p[L.P_D] * w2 * rho_ratio
+    v_inplane = math.sqrt(vx * vx + vy * vy)
+    v_c = -vz  # climb speed along the thrust axis (thrust is along -z FRD)
+    v_i = 0.0
+    severity = 0.0
+    if p[L.P_INFLOW] > 0.5:
+        inv_tip = inv_w * inv_r
+        v_h0 = omega * c_vh  # eq. 15 at the hover thrust of this speed
+        thrust, v_i = _solve_thrust(
+            t0, v_h0, v_c, v_inplane, inv_tip, inv_two_rho_a, p[L.P_THETA], inv_margin0
+        )
+        torque = q0 + (thrust * (v_c + v_i) - t0 * v_h0) * inv_w
+        if vrs_on and v_c < 0.0:  # the vortex-ring state needs descent (x < 0)
+            inv_vh = 1.0 / math.sqrt(max(thrust, 1e-6 * t0) * inv_two_rho_a)
+            severity = vrs_severity(v_c * inv_vh, v_inplane * inv_vh)
+            if severity > 0.0:
+                thrust *= (1.0 - p[L.P_VRS_LOSS] * severity) * (
+                    1.0 + p[L.P_VRS_NOISE] * severity * vrs_noise
+                )
+                thrust = max(thrust, 0.0)
+    else:
+        thrust = t0
+        torque = q0
+    if ge_on:
+        thrust *= ground_effect_gain(ge_height_m, p[L.P_RADIUS], v_inplane, v_i, ge_max)
+    # hub force: opposes the in-plane air velocity, proportional to thrust (eq. 1-6 H_x, H_y)
+    k_h = p[L.P_HUB_DRAG] * thrust
+    # rolling moment magnitude k T v / w (advancing-blade lift), sign applied by the caller
+    k_r = p[L.P_ROLL_MOM] * thrust * inv_w
+    return thrust, torque, -k_h * vx, -k_h * vy, k_r * vx, k_r * vy, v_i, severity
 
 
 @njit(cache=True)
@@ -288,40 +421,16 @@ def rotor_loads(
     vrs_severity). The rolling moment and hub force still need the rotor's spin sign for
     R_m: the caller multiplies (roll_mx, roll_my) by -spin.
     """
-    if omega < OMEGA_EPS_RAD_S:
-        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    rho_ratio = rho / p[L.P_RHO_REF]
-    w2 = omega * omega
-    t0 = p[L.P_B] * w2 * rho_ratio  # eq. 8 thrust in hover, still air
-    q0 = p[L.P_D] * w2 * rho_ratio
-    v_inplane = math.sqrt(vx * vx + vy * vy)
-    v_c = -vz  # climb speed along the thrust axis (thrust is along -z FRD)
-    two_rho_a = 2.0 * rho * p[L.P_AREA]
-    v_i = 0.0
-    severity = 0.0
-    if p[L.P_INFLOW] > 0.5:
-        tip_speed = omega * p[L.P_RADIUS]
-        v_h0 = math.sqrt(t0 / two_rho_a)  # eq. 15 at the hover thrust of this speed
-        lam0 = v_h0 / tip_speed
-        theta = p[L.P_THETA]
-        margin0 = theta - lam0
-        thrust, v_i = _solve_thrust(t0, v_c, v_inplane, tip_speed, two_rho_a, theta, margin0)
-        v_h = math.sqrt(max(thrust, 1e-6 * t0) / two_rho_a)
-        torque = q0 + (thrust * (v_c + v_i) - t0 * v_h0) / omega
-        if vrs_on:
-            severity = vrs_severity(v_c / v_h, v_inplane / v_h)
-            if severity > 0.0:
-                thrust *= (1.0 - p[L.P_VRS_LOSS] * severity) * (
-                    1.0 + p[L.P_VRS_NOISE] * severity * vrs_noise
-                )
-                thrust = max(thrust, 0.0)
-    else:
-        thrust = t0
-        torque = q0
-    if ge_on:
-        thrust *= ground_effect_gain(ge_height_m, p[L.P_RADIUS], v_inplane, v_i, ge_max)
-    # hub force: opposes the in-plane air velocity, proportional to thrust (eq. 1-6 H_x, H_y)
-    k_h = p[L.P_HUB_DRAG] * thrust
-    # rolling moment magnitude k T v / w (advancing-blade lift), sign applied by the caller
-    k_r = p[L.P_ROLL_MOM] * thrust / omega
-    return thrust, torque, -k_h * vx, -k_h * vy, k_r * vx, k_r * vy, v_i, severity
+    return rotor_loads_with(
+        omega,
+        vx,
+        vy,
+        vz,
+        rotor_constants(rho, p),
+        p,
+        vrs_on,
+        vrs_noise,
+        ge_height_m,
+        ge_on,
+        ge_max,
+    )

@@ -2,13 +2,20 @@
 
 Holds the flat state vector, the parameter vector and the seeded random generator; each
 `advance()` integrates ceil(duration * rate) equal RK4 sub-steps in one numba call with the
-motor command held, then returns a `VehicleState` snapshot. No I/O and no clock: time is
-the integrated simulation time. Same seed + same inputs -> bit-identical trajectory.
+motor command held (command check, clipping, sub-steps and the read-out all inside that call),
+then returns a `VehicleState` snapshot whose arrays are views into one fresh vector. No I/O
+and no clock: time is the integrated simulation time. Same seed + same inputs -> bit-identical
+trajectory.
 
-The lockstep hot path is `advance_fast(cmd, duration_s, out=view.buf)`: one numba call that
-loads the command, integrates and fills a preallocated `VehicleView` vector, with the noise
-buffer, scratch arrays and command array reused (no per-call array allocations). It is bit
-for bit the trajectory and numbers of `advance()` + `state()`.
+Noise: the kernel's standard-normal draws (Dryden turbulence, vortex-ring fluctuation, one
+row of `layout.N_NOISE` per sub-step) are taken from the seeded generator in blocks of
+`NOISE_BLOCK_ROWS` rows and consumed in order, so a run is a pure function of the seed and
+the inputs whatever mix of `advance`/`advance_fast` calls and durations drives it.
+
+The lockstep hot path is `advance_fast(cmd, duration_s, out=view.buf)`: the same numba call
+filling a preallocated `VehicleView` vector, with the scratch arrays and command array reused
+(no per-call array allocations). It is bit for bit the trajectory and numbers of `advance()`
++ `state()`.
 """
 
 from __future__ import annotations
@@ -20,14 +27,15 @@ import numpy as np
 
 from sim.physics import layout as L
 from sim.physics.airframe import RHO_SEA_LEVEL_KG_M3, Airframe
-from sim.physics.dynamics import N_WORK, advance_n, advance_view_into, outputs, view_into
+from sim.physics.dynamics import N_WORK, advance_view_into, view_into, view_scalars
 from sim.physics.environment import EnvironmentConfig, WindConfig
 from sim.physics.params import build_params, set_disturbance_params, set_wind_params
-from sim.physics.state import VehicleState
+from sim.physics.state import VehicleState, state_from_view_buffer
 from sim.physics.view import VehicleView
 
 MAX_SUBSTEPS_PER_CALL = 10_000_000
 RK4_STABLE_LAMBDA_DT = 2.5  # RK4's real-axis stability limit is 2.785
+NOISE_BLOCK_ROWS = 512  # sub-steps of kernel noise drawn per generator call (7 normals each)
 
 
 class VehicleModel:
@@ -76,13 +84,14 @@ class VehicleModel:
         self._x = np.zeros(L.N_STATE)
         self._rng = np.random.default_rng(self._seed)
         self._stiffness_error = self._check_stiffness()
-        # fast-path scratch, reused by every advance_fast / outputs_into call
+        # scratch reused by every advance / advance_fast / state / outputs_into call
         self._work = np.zeros((6, N_WORK))
-        self._noise_buf = np.zeros((0, L.N_NOISE))
+        self._noise_block = np.zeros((NOISE_BLOCK_ROWS, L.N_NOISE))
+        self._noise_row = NOISE_BLOCK_ROWS  # block used up: the first step draws a new one
+        self._src = np.zeros(4)
         self._fast_duration_s: float | None = None
         self._fast_n = 0
         self._fast_dt_s = 0.0
-        self._fast_noise = self._noise_buf
         self._fast_out: np.ndarray | None = None
         self._no_view = np.zeros(L.N_VIEW)
         self.reset(spawn_alt_m)
@@ -153,19 +162,19 @@ class VehicleModel:
         """
         if self._stiffness_error is not None:
             raise ValueError(self._stiffness_error)
-        cmd = self._check_cmd(motor_cmd_norm)
-        if not (isinstance(duration_s, int | float | np.floating) and math.isfinite(duration_s)):
-            raise ValueError(f"duration_s must be a finite number, got {duration_s!r}")
-        if duration_s < 0.0:
-            raise ValueError(f"duration_s must be >= 0, got {duration_s}")
-        self._cmd = cmd
-        n = math.ceil(duration_s * self._rate_hz - 1e-9)
-        if n > MAX_SUBSTEPS_PER_CALL:
-            raise ValueError(f"duration_s {duration_s} is too long for one call")
-        if n > 0:
-            noise = self._rng.standard_normal((n, L.N_NOISE))
-            advance_n(self._x, cmd, duration_s / n, n, self._p, noise)
-        return self.state()
+        if duration_s != self._fast_duration_s or type(duration_s) is not float:
+            self._prepare_duration(duration_s)
+        src = self._command_source(motor_cmd_norm)
+        n = self._fast_n
+        noise, row0 = self._take_noise(n)
+        buf = np.empty(L.N_VIEW)
+        scalars = advance_view_into(
+            self._x, src, self._cmd, self._fast_dt_s, n, self._p, noise, row0, self._work, buf, True
+        )
+        if not scalars[0]:
+            self._give_back_noise(n)
+            self._refuse_cmd(src)
+        return state_from_view_buffer(buf, scalars[1:])
 
     def advance_fast(
         self,
@@ -195,24 +204,55 @@ class VehicleModel:
             fill = True
         else:
             fill = True
+        src = self._command_source(motor_cmd_norm)
+        n = self._fast_n
+        noise, row0 = self._take_noise(n)
+        ok = advance_view_into(
+            self._x, src, self._cmd, self._fast_dt_s, n, self._p, noise, row0, self._work, out, fill
+        )[0]
+        if not ok:
+            self._give_back_noise(n)
+            self._refuse_cmd(src)
+
+    def _command_source(self, motor_cmd_norm: object) -> np.ndarray:
+        """The command as a float64 (4,) array for the kernel (which checks and clips it)."""
         src = motor_cmd_norm
-        if not (
+        if (
             type(src) is np.ndarray
             and src.dtype == np.float64
             and src.ndim == 1
             and src.shape[0] == 4
         ):
-            src = self._check_cmd(src)
-        n = self._fast_n
-        noise = self._fast_noise
-        if n > 0:
-            self._rng.standard_normal(out=noise)
-        ok = advance_view_into(
-            self._x, src, self._cmd, self._fast_dt_s, n, self._p, noise, self._work, out, fill
-        )
-        if not ok:
-            self._check_cmd(src)  # raises with the standard message
-            raise ValueError(f"motor_cmd_norm must be finite, got {list(src)}")
+            return src
+        src = self._src
+        try:
+            if len(motor_cmd_norm) != 4:  # type: ignore[arg-type]
+                raise ValueError
+            src[:] = motor_cmd_norm
+        except (TypeError, ValueError):
+            return self._check_cmd(motor_cmd_norm)  # raises with the standard message
+        return src
+
+    def _refuse_cmd(self, src: np.ndarray) -> None:
+        self._check_cmd(src)  # raises with the standard message
+        raise ValueError(f"motor_cmd_norm must be finite, got {list(src)}")
+
+    def _take_noise(self, n: int) -> tuple[np.ndarray, int]:
+        """n rows of standard normals for n sub-steps: (array, first row), block-buffered."""
+        row = self._noise_row
+        if row + n <= NOISE_BLOCK_ROWS:
+            self._noise_row = row + n
+            return self._noise_block, row
+        if n > NOISE_BLOCK_ROWS:
+            return self._rng.standard_normal((n, L.N_NOISE)), 0
+        self._rng.standard_normal(out=self._noise_block)
+        self._noise_row = n
+        return self._noise_block, 0
+
+    def _give_back_noise(self, n: int) -> None:
+        """Undo `_take_noise(n)` for a refused command (rows of the current block only)."""
+        if self._noise_row >= n and n <= NOISE_BLOCK_ROWS:
+            self._noise_row -= n
 
     def outputs_into(self, out: np.ndarray) -> None:
         """Fill `out` (C-contiguous float64, `layout.N_VIEW`) with the current state's numbers.
@@ -239,9 +279,6 @@ class VehicleModel:
         n = math.ceil(duration_s * self._rate_hz - 1e-9)
         if n > MAX_SUBSTEPS_PER_CALL:
             raise ValueError(f"duration_s {duration_s} is too long for one call")
-        if n > self._noise_buf.shape[0]:
-            self._noise_buf = np.zeros((n, L.N_NOISE))
-        self._fast_noise = self._noise_buf[:n]
         self._fast_n = n
         self._fast_dt_s = duration_s / n if n > 0 else 0.0
         self._fast_duration_s = duration_s if type(duration_s) is float else None
@@ -261,29 +298,9 @@ class VehicleModel:
 
     def state(self) -> VehicleState:
         """Snapshot of the current state (with forces, currents and thrusts evaluated now)."""
-        x = self._x
-        y = outputs(x, self._cmd, self._p)
-        capacity = self._p[L.P_CAPACITY]
-        soc = 1.0 - x[L.X_CHARGE] / capacity if math.isfinite(capacity) else 1.0
-        return VehicleState(
-            time_s=float(x[L.X_TIME]),
-            pos_ned_m=x[L.X_POS : L.X_POS + 3].copy(),
-            vel_ned_m_s=x[L.X_VEL : L.X_VEL + 3].copy(),
-            q_wxyz=x[L.X_QUAT : L.X_QUAT + 4].copy(),
-            omega_frd_rad_s=x[L.X_OMEGA : L.X_OMEGA + 3].copy(),
-            accel_ned_m_s2=y[L.Y_ACCEL_NED : L.Y_ACCEL_NED + 3].copy(),
-            specific_force_frd_m_s2=y[L.Y_SPECIFIC_FORCE : L.Y_SPECIFIC_FORCE + 3].copy(),
-            motor_omega_rad_s=x[L.X_MOTOR_W : L.X_MOTOR_W + 4].copy(),
-            motor_current_a=y[L.Y_MOTOR_I : L.Y_MOTOR_I + 4].copy(),
-            rotor_thrust_n=y[L.Y_THRUST : L.Y_THRUST + 4].copy(),
-            force_frd_n=y[L.Y_FORCE_FRD : L.Y_FORCE_FRD + 3].copy(),
-            moment_frd_nm=y[L.Y_MOMENT_FRD : L.Y_MOMENT_FRD + 3].copy(),
-            battery_voltage_v=float(y[L.Y_BATT_V]),
-            battery_current_a=float(y[L.Y_BATT_I]),
-            battery_soc=float(max(soc, 0.0)),
-            wind_ned_m_s=y[L.Y_WIND_NED : L.Y_WIND_NED + 3].copy(),
-            on_ground=bool(x[L.X_CONTACT] > 0.5),
-        )
+        buf = np.empty(L.N_VIEW)
+        scalars = view_scalars(self._x, self._cmd, self._p, self._work, buf)
+        return state_from_view_buffer(buf, scalars)
 
     # ---- run-time inputs ----------------------------------------------------------------
     def set_disturbance(self, force_frd_n: Sequence[float], torque_frd_nm: Sequence[float]) -> None:
@@ -333,6 +350,7 @@ class VehicleModel:
         self._x = x
         self._cmd = np.zeros(4)
         self._rng = np.random.default_rng(self._seed)
+        self._noise_row = NOISE_BLOCK_ROWS
 
     # ---- trims --------------------------------------------------------------------------
     def hover_rotor_speed_rad_s(self) -> float:

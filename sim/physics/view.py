@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from sim.physics import layout as L
-from sim.physics.state import VehicleState
+from sim.physics.state import VehicleState, state_from_view_buffer
 
 
 class VehicleView:
@@ -94,22 +94,12 @@ class VehicleView:
 
     def snapshot(self) -> VehicleState:
         """A `VehicleState` with copies of the current numbers (equal to `VehicleModel.state()`)."""
-        return VehicleState(
-            time_s=self.time_s,
-            pos_ned_m=self.pos_ned_m.copy(),
-            vel_ned_m_s=self.vel_ned_m_s.copy(),
-            q_wxyz=self.q_wxyz.copy(),
-            omega_frd_rad_s=self.omega_frd_rad_s.copy(),
-            accel_ned_m_s2=self.accel_ned_m_s2.copy(),
-            specific_force_frd_m_s2=self.specific_force_frd_m_s2.copy(),
-            motor_omega_rad_s=self.motor_omega_rad_s.copy(),
-            motor_current_a=self.motor_current_a.copy(),
-            rotor_thrust_n=self.rotor_thrust_n.copy(),
-            force_frd_n=self.force_frd_n.copy(),
-            moment_frd_nm=self.moment_frd_nm.copy(),
-            battery_voltage_v=self.battery_voltage_v,
-            battery_current_a=self.battery_current_a,
-            battery_soc=self.battery_soc,
-            wind_ned_m_s=self.wind_ned_m_s.copy(),
-            on_ground=self.on_ground,
+        buf = self.buf.copy()
+        scalars = (
+            float(buf[L.V_TIME]),
+            float(buf[L.V_BATT_V]),
+            float(buf[L.V_BATT_I]),
+            float(buf[L.V_BATT_SOC]),
+            bool(buf[L.V_ON_GROUND] > 0.5),
         )
+        return state_from_view_buffer(buf, scalars)

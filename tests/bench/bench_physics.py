@@ -1,11 +1,16 @@
 """Physics benchmark: full-fidelity RK4 steps/s per preset, and the same hover in RotorPy.
 
-Run with `./dev bench` (pytest tests/bench -m bench -s). Prints a table; asserts nothing
-about speed (timing is machine-dependent), only that both simulators really hovered.
+Run with `./dev bench` (pytest tests/bench -m bench -s). Prints tables; asserts nothing
+about speed (timing is machine-dependent), only that the simulators really hovered.
 Scenario: hover at the trim command, 30 m up, in light Dryden turbulence (W20 = 7.7 m/s)
 with every model on (DC motors + battery, momentum/blade-element inflow, VRS, hub drag,
 ground effect, body drag), 1 kHz physics, advanced in 2.5 ms calls (the 400 Hz HIL loop)
 and in one 2 s call (kernel only). RotorPy: its Crazyflie in hover, 1 kHz `step()` calls.
+
+Per 400 Hz cycle (issue 3/10 figure): physics (3 RK4 sub-steps) + sensors on both paths the
+product uses — `VehicleModel.advance` + `SensorSuite.sample` (the in-process harness and
+sweeps) and `SimWorld.step` (the HIL / lockstep world) — replaying the commands of a
+closed-loop altitude hold, thread CPU time, best of N.
 """
 
 from __future__ import annotations
@@ -135,7 +140,7 @@ def _lockstep_us(name: str, turbulence_w20_m_s: float) -> tuple[float, float, fl
     def kernel() -> None:
         for k in range(LOCKSTEP_STEPS):  # same work, one numba call per step, no RNG
             advance_view_into(
-                model._x, hover, cmd, 0.0025 / 3, 3, model._p, noise[3 * k :], work, view.buf, True
+                model._x, hover, cmd, 0.0025 / 3, 3, model._p, noise, 3 * k, work, view.buf, True
             )
 
     result = best(old), best(fast), best(fast_no_view), best(kernel)
@@ -161,3 +166,108 @@ def test_lockstep_step_cost_snapshot_vs_fast_path():
             f"{old / fast:>8.1f}x"
         )
     assert all(r[3] > 0.0 for r in rows)
+
+
+CYCLE_US = 2500
+CYCLE_STEPS = 800  # 2 s of 400 Hz
+CYCLE_REPEATS = 7
+
+
+def _hold_commands(model: VehicleModel, n: int, seed: int) -> list[tuple[float, ...]]:
+    """n commands of a closed-loop altitude hold (PD on NED z and vz, seeded per-motor
+    dither of 0.2 %), as an autopilot would send them: tuples of 4 floats."""
+    rng = np.random.default_rng(seed)
+    hover = model.hover_throttle()
+    z_sp = float(model.state().pos_ned_m[2])
+    cmds = []
+    state = model.state()
+    for _ in range(n):
+        z, vz = float(state.pos_ned_m[2]), float(state.vel_ned_m_s[2])
+        base = hover * (1.0 + 0.4 * (z - z_sp) + 0.15 * vz)
+        cmd = tuple(float(c) for c in np.clip(base + 0.002 * rng.standard_normal(4), 0.0, 1.0))
+        cmds.append(cmd)
+        state = model.advance(cmd, CYCLE_US * 1e-6)
+    return cmds
+
+
+def _cycle_us(name: str) -> tuple[float, float, float, float]:
+    """Best-of-N thread-CPU µs per 400 Hz cycle: (advance, sample, advance + sample, SimWorld.step)
+    replaying the same closed-loop commands from the same state on both paths."""
+    from sim.geo import DEFAULT_HOME
+    from sim.sensors import SensorConfig, SensorSuite
+    from sim.world import SimWorld
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        af = load_airframe(name)
+
+    def model() -> VehicleModel:
+        return VehicleModel(af, spawn_alt_m=10.0, seed=1)
+
+    rec = model()
+    _hold_commands(rec, 400, seed=2)  # settle
+    x0 = rec.state_vector()
+    cmds = _hold_commands(rec, CYCLE_STEPS, seed=3)
+    harness = model()
+    sensors = SensorSuite(SensorConfig(), np.random.default_rng(11), DEFAULT_HOME)
+    world = SimWorld(
+        model(),
+        SensorSuite(SensorConfig(), np.random.default_rng(11), DEFAULT_HOME),
+        step_us=CYCLE_US,
+        spawn_alt_m=10.0,
+        on_divergence=None,
+    )
+    tt = time.thread_time
+    adv, samp, both, step = [], [], [], []
+    for _ in range(CYCLE_REPEATS):
+        harness._x[:] = x0
+        t_adv = t_samp = 0.0
+        t_us = 0
+        for cmd in cmds:
+            t0 = tt()
+            state = harness.advance(cmd, CYCLE_US * 1e-6)
+            t1 = tt()
+            t_us += CYCLE_US
+            sensors.sample(state, t_us)
+            t_adv += t1 - t0
+            t_samp += tt() - t1
+        adv.append(t_adv)
+        samp.append(t_samp)
+        harness._x[:] = x0
+        t_us = 0
+        t0 = tt()
+        for cmd in cmds:
+            state = harness.advance(cmd, CYCLE_US * 1e-6)
+            t_us += CYCLE_US
+            sensors.sample(state, t_us)
+        both.append(tt() - t0)
+        assert abs(float(state.pos_ned_m[2]) + 10.0) < 1.0  # it really held its altitude
+        world.model._x[:] = x0
+        t0 = tt()
+        for cmd in cmds:
+            world.step(cmd)
+        step.append(tt() - t0)
+        assert world.divergences == 0 and abs(float(world.state.pos_ned_m[2]) + 10.0) < 1.0
+    per = 1e6 / CYCLE_STEPS
+    return min(adv) * per, min(samp) * per, min(both) * per, min(step) * per
+
+
+@pytest.mark.bench
+def test_cycle_cost_physics_and_sensors_on_both_paths():
+    rows = [(name, *_cycle_us(name)) for name in ("kisilowski2020", "x500", "iris")]
+    print()
+    print(
+        "µs per 400 Hz cycle (3 RK4 sub-steps + sensors), closed-loop altitude hold at 10 m, "
+        "thread CPU, best of 7"
+    )
+    print(
+        f"{'preset':<16} {'advance':>8} {'sample':>7} {'advance+sample':>15} "
+        f"{'SimWorld.step':>14} {'sim-only vehicles/core':>22}"
+    )
+    for name, adv, samp, both, step in rows:
+        print(
+            f"{name:<16} {adv:>8.1f} {samp:>7.1f} {both:>15.1f} {step:>14.1f} "
+            f"{CYCLE_US / max(both, step):>22.0f}"
+        )
+    print("(advance and sample are timed call by call; advance+sample is the loop timed whole)")
+    assert all(r[3] > 0.0 and r[4] > 0.0 for r in rows)

@@ -156,3 +156,36 @@ def test_fast_path_refuses_a_too_stiff_airframe_like_advance():
     model = VehicleModel(af)
     with pytest.raises(ValueError, match="too stiff"):
         model.advance_fast(np.zeros(4), STEP_S)
+
+
+def test_snapshots_are_independent_copies_with_the_dataclass_behaviour():
+    """advance() snapshots are views into one fresh vector per call: a kept state does not
+    move, fields/replace/pickle behave as for any VehicleState."""
+    import pickle
+
+    model = VehicleModel(_af(), spawn_alt_m=5.0, seed=3)
+    hover = [model.hover_throttle()] * 4
+    kept = model.advance([0.0] * 4, 0.05)
+    z_kept = float(kept.pos_ned_m[2])
+    later = model.advance(hover, 0.05)
+    assert float(kept.pos_ned_m[2]) == z_kept != float(later.pos_ned_m[2])
+    assert len(dataclasses.fields(kept)) == 17
+    moved = dataclasses.replace(kept, time_s=1.0)
+    assert moved.time_s == 1.0 and np.array_equal(moved.pos_ned_m, kept.pos_ned_m)
+    thawed = pickle.loads(pickle.dumps(kept))
+    assert np.array_equal(thawed.q_wxyz, kept.q_wxyz) and thawed.on_ground == kept.on_ground
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        kept.time_s = 2.0  # type: ignore[misc]
+
+
+def test_refused_command_leaves_the_noise_stream_untouched():
+    a, b = _pair(_af("iris"), spawn_alt_m=10.0, wind=WindConfig(turbulence_w20_m_s=5.0), seed=9)
+    hover = [a.hover_throttle()] * 4
+    with pytest.raises(ValueError, match="finite"):
+        a.advance([0.5, float("nan"), 0.5, 0.5], STEP_S)
+    with pytest.raises(ValueError, match="finite"):
+        a.advance_fast(np.array([0.5, 0.5, float("inf"), 0.5]), STEP_S)
+    for _ in range(5):
+        a.advance(hover, STEP_S)
+        b.advance(hover, STEP_S)
+    assert np.array_equal(a.state_vector(), b.state_vector())

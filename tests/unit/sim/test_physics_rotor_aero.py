@@ -12,10 +12,14 @@ from sim.physics import EnvironmentConfig, build_params, load_airframe
 from sim.physics import layout as L
 from sim.physics.environment import WindConfig
 from sim.physics.rotor_aero import (
+    _solve_thrust,
+    _thrust_residual,
     axial_induced_ratio,
+    axial_induced_slope,
     glauert_induced_ratio,
     ground_effect_gain,
     induced_velocity_ratio,
+    rotor_constants,
     rotor_loads,
     vrs_polynomial_ratio,
     windmill_ratio,
@@ -147,3 +151,37 @@ def test_cheeseman_bennett_gain_near_ground_and_cap():
 def test_stopped_rotor_makes_no_load():
     _af, p = _params()
     assert rotor_loads(0.0, 5.0, 1.0, 3.0, 1.225, p, True, 1.0, 0.1, True, 1.25) == (0.0,) * 8
+
+
+@pytest.mark.parametrize("x", [-0.01, -0.5, -1.45, -1.99, -2.05, -2.1, -2.19, -2.3, -3.0])
+def test_axial_inflow_slope_matches_central_differences(x):
+    h = 1e-6
+    numeric = (axial_induced_ratio(x + h) - axial_induced_ratio(x - h)) / (2.0 * h)
+    assert axial_induced_slope(x) == pytest.approx(numeric, rel=1e-6, abs=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("v_c", "v_inplane"),
+    [
+        (-0.02, 0.0),
+        (-0.3, 0.05),
+        (-3.0, 0.0),
+        (-10.0, 2.0),
+        (-20.0, 0.0),
+        (-35.0, 1.0),
+        (-5.0, 9.0),
+    ],
+)
+def test_descent_thrust_solves_the_combined_inflow_equation(v_c, v_inplane):
+    """Newton with the analytic slope lands on F(T) = 0 to ~1e-13 of the hover thrust and
+    returns the v_i of that thrust (momentum theory), in VRS, windmill and blended states."""
+    _, p = _params()
+    w = 475.0
+    rho_ratio, inv_two_rho_a, c_vh, inv_margin0, inv_r = rotor_constants(1.225, p)
+    t0 = p[L.P_B] * w * w * rho_ratio
+    args = (v_c, v_inplane, inv_r / w, inv_two_rho_a, p[L.P_THETA], inv_margin0)
+    thrust, v_i = _solve_thrust(t0, w * c_vh, *args)
+    f, v_i_at_thrust, _slope = _thrust_residual(thrust, t0, *args)
+    assert 0.0 < thrust < 3.0 * t0
+    assert abs(f) <= 1e-12 * t0
+    assert v_i == pytest.approx(v_i_at_thrust, rel=1e-12)

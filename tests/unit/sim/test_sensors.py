@@ -265,3 +265,41 @@ def test_bad_config_and_rng_are_refused_with_clear_errors():
         MagConfig(decimal_year=1990.0)
     with pytest.raises(TypeError, match="Generator"):
         SensorSuite(SensorConfig(), 42, DEFAULT_HOME)  # type: ignore[arg-type]
+
+
+def test_readings_are_the_same_from_a_snapshot_a_live_view_and_a_plain_state():
+    """The kernel reads the truth as one vector: a VehicleModel snapshot (its own buffer), the
+    live VehicleView and a hand-built VehicleState must give identical readings."""
+    import dataclasses
+    import warnings
+
+    from sim.physics import VehicleModel, load_airframe
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = VehicleModel(load_airframe("x500"), spawn_alt_m=10.0, seed=5)
+    view = model.view()
+    suites = [suite(SensorConfig(), seed=4) for _ in range(3)]
+    cmd = [model.hover_throttle() * 1.02] * 4
+    for k in range(1, 401):  # 1 s: every sensor, GPS latency buffer included
+        model.advance_fast(cmd, STEP_US * 1e-6, out=view.buf)
+        snap = view.snapshot()
+        plain = dataclasses.replace(snap)  # same numbers, no packed buffer
+        t_us = k * STEP_US
+        r = [s.sample(truth, t_us) for s, truth in zip(suites, (snap, view, plain), strict=True)]
+        assert r[0] == r[1] == r[2]
+    assert r[0].gps is not None and r[0].gps.fix_type == GPS_FIX_TYPE_3D_FIX
+
+
+def test_latency_buffer_grows_beyond_its_first_size_and_keeps_the_lag():
+    cfg = replace(IDEAL, gps=replace(IDEAL.gps, lag_ms=2000.0))
+    s = suite(cfg)
+    step_us = 1000  # 2000 truth rows inside the lag: the ring must grow past 256 rows
+    for k in range(1, 5001):
+        t_us = k * step_us
+        r = s.sample(make_state(pos=(t_us * 1e-6, 0.0, -10.0), vel=(1.0, 0.0, 0.0)), t_us)
+    assert r.gps is not None
+    last = s.sample(make_state(pos=(5.001, 0.0, -10.0)), 5_100_000).gps
+    assert last.measured_at_us == 5_100_000 - 2_000_000
+    ned = geodetic_to_ned(GeoPoint(last.lat_deg, last.lon_deg, last.alt_amsl_m), DEFAULT_HOME)
+    assert ned[0] == pytest.approx(3.1, abs=1e-6)

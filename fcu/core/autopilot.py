@@ -3,6 +3,9 @@
 Pure: no sockets, no clock (time is `SensorFrame.time_us`), no global RNG; the only I/O is the
 parameter store's own persistence. Per step: estimator -> failsafes -> flight mode (position /
 altitude controllers) -> attitude -> rate -> mixer -> motor shaping -> land detector.
+The numeric hot path runs in numba kernels over the controllers' float64 state arrays: one call
+for the estimator (`estimator_step`), one each for the xy and z controllers, and one for
+attitude -> rate -> mixer -> motors -> land detector (`output_stage`); the classes stay the API.
 Commands never raise: bad input returns DENIED/FAILED before reaching a controller.
 """
 
@@ -18,6 +21,7 @@ from fcu.core.control.altitude import AltitudeController
 from fcu.core.control.attitude import AttitudeController
 from fcu.core.control.mixer import Mixer
 from fcu.core.control.motor_output import MotorOutput, SpoolState
+from fcu.core.control.output_stage import output_stage
 from fcu.core.control.position import PositionController
 from fcu.core.control.rate import RateController
 from fcu.core.estimator.estimator import Estimator
@@ -37,7 +41,7 @@ from fcu.core.fence import (
     FenceZones,
     zones_from_plan,
 )
-from fcu.core.geometry import Quat, Vec3, quat_from_euler, tilt_rad
+from fcu.core.geometry import Quat, Vec3
 from fcu.core.land_detector import LandDetector
 from fcu.core.mission import MissionItem, MissionResult, MissionType, Plan, PlanStore
 from fcu.core.modes import MODE_CLASSES, CopterMode, FlightMode, ModeContext, Setpoints
@@ -67,6 +71,7 @@ FENCE_GIVE_UP_DISTANCE_M = 100.0
 REACHED_QUEUE = 64
 HOME_UPDATE_PERIOD_US = 1_000_000  # disarmed home follows the EKF at 1 Hz ...
 HOME_UPDATE_MIN_MOVE_M = 0.5  # ... when the vehicle moved this far (no HOME_POSITION spam)
+SPOOL_UNLIMITED = float(SpoolState.THROTTLE_UNLIMITED)
 
 
 class Autopilot:
@@ -99,6 +104,7 @@ class Autopilot:
         self._fence_zones = FenceZones()
         self._fence_key: tuple | None = None
         self._rally_key: tuple | None = None
+        self._origin_seen: tuple | None = None  # (origin, home, plan revisions) last handled
         self._next_fence_us = 0
         self._reached: deque[int] = deque(maxlen=REACHED_QUEUE)
         self._declination_done = False
@@ -118,9 +124,8 @@ class Autopilot:
         self._mode: FlightMode = self._get_mode(CopterMode.STABILIZE)
         self._mode.init()
         self._sp = Setpoints()
-        self._rate_sp: Vec3 = (0.0, 0.0, 0.0)
-        self._q_sp: Quat = (1.0, 0.0, 0.0, 0.0)
         self._outputs = MotorOutputs((0.0, 0.0, 0.0, 0.0), False)
+        self._inner_arrays = self._collect_inner_arrays()
         params.subscribe(self._on_param_change)
 
     # ------------------------------------------------------------------------------------------
@@ -139,6 +144,12 @@ class Autopilot:
         if name == "FRAME_TYPE" and not self.armed:
             self.frame = "X" if int(value) == 1 else "+"
             self.mixer = Mixer(self.frame)
+
+    def _collect_inner_arrays(self) -> tuple:
+        """The state arrays the inner-loop kernel updates in place (see output_stage)."""
+        rate = self.rate_ctl
+        return (self.att_ctl.a, *rate.pid_arrays, rate.torque, self.mixer.m, self.motors.o,
+                self.land_detector.d)  # fmt: skip
 
     def _get_mode(self, number: CopterMode) -> FlightMode:
         mode = self._modes.get(number)
@@ -187,7 +198,7 @@ class Autopilot:
         ctx.time_us = t
         ctx.armed = self.armed
         ctx.landed = self.land_detector.landed
-        ctx.tilt_cos = math.cos(tilt_rad(nav.q_wxyz))
+        ctx.tilt_cos = self.estimator.tilt_cos
         ctx.pilot = self._pilot
         ctx.home_ned_m = self._home.pos_ned_m if self._home is not None else None
         ctx.origin = self.estimator.origin
@@ -206,34 +217,31 @@ class Autopilot:
         if ctx.disarm_requested is not None:
             self._do_disarm(ctx.disarm_requested)
             ctx.disarm_requested = None
-        # --- attitude -> rate -> mixer -> motors ---
-        q_sp = (
-            sp.q_sp
-            if sp.q_sp is not None
-            else quat_from_euler(sp.roll_rad, sp.pitch_rad, sp.yaw_rad)
-        )
-        self._q_sp = q_sp
-        rate_sp = self.att_ctl.update(nav.q_wxyz, q_sp, sp.yaw_rate_rad_s)
-        self._rate_sp = rate_sp
-        last = self.mixer.last
+        # --- attitude -> rate -> mixer -> motors: one numba call ---
+        q = nav.q_wxyz
+        w = nav.omega_frd_rad_s
         flying = self.armed and sp.spool_up
-        if not flying or ctx.landed:
-            self.rate_ctl.relax_integrators()
-        rp_sat = last.limit_roll_pitch or last.limit_throttle_upper
-        torque = self.rate_ctl.update(
-            nav.omega_frd_rad_s, rate_sp, dt, saturated=(rp_sat, rp_sat, last.limit_yaw)
-        )
-        mix = self.mixer.mix(torque[0], torque[1], torque[2], sp.throttle if flying else 0.0)
-        ctx.limit_lower = mix.limit_throttle_lower
-        ctx.limit_upper = mix.limit_throttle_upper
-        cmds = self.motors.output(mix.thrust_norm, armed=self.armed, want_flight=flying, dt_s=dt)
-        spooled = self.motors.spool_state is SpoolState.THROTTLE_UNLIMITED
-        landed = self.land_detector.update(
-            armed=self.armed, throttle=sp.throttle if flying else 0.0,
-            throttle_hover=self.alt_ctl.throttle_hover, spooled_up=spooled,
-            limit_lower=mix.limit_throttle_lower, accel_ned_m_s2=nav.accel_ned_m_s2,
-            vel_d_m_s=nav.vel_ned_m_s[2], dt_s=dt,
+        q_sp = sp.q_sp
+        if q_sp is None:
+            use_euler, d = True, (sp.roll_rad, sp.pitch_rad, sp.yaw_rad, 0.0)
+        else:
+            use_euler, d = False, q_sp
+        arrays = self._inner_arrays
+        if arrays[5] is not self.mixer.m:  # the mixer is rebuilt on a FRAME_TYPE change
+            arrays = self._inner_arrays = self._collect_inner_arrays()
+        att_a, r_pid, p_pid, y_pid, torque, mix_m, mot_o, land_d = arrays
+        acc = nav.accel_ned_m_s2
+        c0, c1, c2, c3, lim_lo, lim_hi, spool, landed_f = output_stage(
+            att_a, r_pid, p_pid, y_pid, torque, mix_m, mot_o, q[0], q[1], q[2], q[3], use_euler,
+            d[0], d[1], d[2], d[3], sp.yaw_rate_rad_s, w[0], w[1], w[2], dt, sp.throttle,
+            self.armed, flying, not flying or ctx.landed, land_d, self.alt_ctl.throttle_hover,
+            acc[0], acc[1], acc[2], nav.vel_ned_m_s[2],
         )  # fmt: skip
+        cmds = (c0, c1, c2, c3)
+        ctx.limit_lower = lim_lo != 0.0
+        ctx.limit_upper = lim_hi != 0.0
+        spooled = spool == SPOOL_UNLIMITED
+        landed = landed_f != 0.0
         if (
             self.armed and spooled and not landed and not self._mode.has_manual_throttle
             and ctx.tilt_cos > 0.985
@@ -298,12 +306,17 @@ class Autopilot:
             )  # fmt: skip
             if ev is not None:
                 self._handle_failsafe(ev)
-        ev = self.gcs_failsafe.update(
-            t, enable=cfg.fs_gcs_enable, timeout_s=cfg.fs_gcs_timeout_s, armed=self.armed
-        )
-        if ev is not None:
-            self._handle_failsafe(ev)
-        ev = self.rc_failsafe.update(
+        gcs = self.gcs_failsafe
+        if gcs.last_heartbeat_us is not None and not gcs.active:  # else update() can't fire
+            ev = gcs.update(
+                t, enable=cfg.fs_gcs_enable, timeout_s=cfg.fs_gcs_timeout_s, armed=self.armed
+            )
+            if ev is not None:
+                self._handle_failsafe(ev)
+        rc = self.rc_failsafe
+        if rc.last_input_us is None or rc.active:  # no stick stream yet, or already triggered
+            return
+        ev = rc.update(
             t, enable=cfg.fs_thr_enable, timeout_s=cfg.rc_override_time_s, armed=self.armed
         )
         if ev is not None:
@@ -589,6 +602,13 @@ class Autopilot:
 
     # --- origin-dependent state: declination, fence zones, rally points --------------------------
     def _on_origin(self, origin: tuple[float, float, float]) -> None:
+        seen = self._origin_seen
+        if (
+            seen is not None and seen[0] is origin and seen[1] is self._home
+            and seen[2] == self.plans.revision
+        ):  # fmt: skip
+            return  # nothing it depends on changed since the last call (the usual cycle)
+        self._origin_seen = (origin, self._home, dict(self.plans.revision))
         if not self._declination_done:
             self._declination_done = True
             if self.cfg.compass_autodec:
@@ -697,7 +717,7 @@ class Autopilot:
         if result is MissionResult.ACCEPTED:
             if mission_type is MissionType.MISSION:
                 self._auto().load(self.plans.get(mission_type).items)
-            self._fence_key = self._rally_key = None
+            self._fence_key = self._rally_key = self._origin_seen = None
             if self.estimator.origin is not None:
                 self._on_origin(self.estimator.origin)
         return result
@@ -872,6 +892,12 @@ class Autopilot:
         return self._pilot
 
     @property
+    def home(self) -> HomePosition | None:
+        """Home as `status.home` reports it, without building the whole snapshot (per-cycle
+        change detection in the GCS link reads this)."""
+        return self._home
+
+    @property
     def status(self) -> VehicleStatus:
         """Snapshot of the vehicle for telemetry."""
         nav = self.estimator.state
@@ -935,16 +961,17 @@ class Autopilot:
         """Controller setpoints and terms, mixer outputs, estimator state — for the logs."""
         mix = self.mixer.last
         est = self.estimator
+        att = self.att_ctl.status()
         return {
             "time_us": self._time_us,
             "mode": self._mode.name,
             "armed": self.armed,
             "landed": self.land_detector.landed,
             "setpoints": self._sp,
-            "q_sp": self._q_sp,
-            "rate_sp_frd_rad_s": self._rate_sp,
+            "q_sp": att.q_sp,
+            "rate_sp_frd_rad_s": att.rate_sp_frd_rad_s,
             "rate": self.rate_ctl.status(),
-            "attitude": self.att_ctl.status(),
+            "attitude": att,
             "altitude": self.alt_ctl.status(),
             "position": self.pos_ctl.status(),
             "mixer": {

@@ -6,6 +6,9 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+from numba import njit
+
 LAND_TRIGGER_S = 1.0
 MAYBE_LANDED_S = 0.2
 ACCEL_STATIONARY_M_S2 = 1.0
@@ -13,16 +16,76 @@ DESCENT_RATE_LOW_M_S = 1.0
 ACCEL_FILTER_HZ = 1.0
 
 
-class LandDetector:
-    """Tracks `landed` (ArduCopter ap.land_complete) from controller outputs and the estimate."""
+# Layout of the detector's float64 array.
+LANDED, MAYBE_LANDED, COUNT_S, ACCEL_FILT = 0, 1, 2, 3
+LAND_SIZE = 6
 
-    __slots__ = ("_accel_filt", "_count_s", "landed", "maybe_landed")
+
+@njit(cache=True)
+def land_step(d: np.ndarray, armed: bool, throttle: float, throttle_hover: float,
+              spooled_up: bool, limit_lower: bool, an: float, ae: float, ad: float,
+              vel_d_m_s: float, dt_s: float) -> bool:  # fmt: skip
+    """One land-detector step on `d` (layout above); returns `landed`.
+
+    Throttle and hover are thrust fractions, acceleration m/s² NED (kinematic), velocity m/s.
+    """
+    a = dt_s / (dt_s + 1.0 / (2.0 * math.pi * ACCEL_FILTER_HZ))
+    f0, f1, f2 = d[ACCEL_FILT], d[ACCEL_FILT + 1], d[ACCEL_FILT + 2]
+    f0 = f0 + a * (an - f0)
+    f1 = f1 + a * (ae - f1)
+    f2 = f2 + a * (ad - f2)
+    d[ACCEL_FILT], d[ACCEL_FILT + 1], d[ACCEL_FILT + 2] = f0, f1, f2
+    if not armed:
+        d[LANDED] = d[MAYBE_LANDED] = 1.0
+        d[COUNT_S] = 0.0
+        return True
+    if d[LANDED] != 0.0:
+        if spooled_up and throttle > 0.5 * throttle_hover:
+            d[LANDED] = d[MAYBE_LANDED] = 0.0
+            d[COUNT_S] = 0.0
+        return d[LANDED] != 0.0
+    at_lower = limit_lower or throttle <= max(0.05, 0.25 * throttle_hover)
+    stationary = math.sqrt(f0**2 + f1**2 + f2**2) <= ACCEL_STATIONARY_M_S2
+    slow = abs(vel_d_m_s) < DESCENT_RATE_LOW_M_S
+    if at_lower and stationary and slow:
+        d[COUNT_S] += dt_s
+    else:
+        d[COUNT_S] = 0.0
+    d[MAYBE_LANDED] = 1.0 if d[COUNT_S] >= MAYBE_LANDED_S else 0.0
+    if d[COUNT_S] >= LAND_TRIGGER_S:
+        d[LANDED] = 1.0
+    return d[LANDED] != 0.0
+
+
+class LandDetector:
+    """Tracks `landed` (ArduCopter ap.land_complete) from controller outputs and the estimate.
+
+    State is the float64 array `d` (layout above), which the Autopilot's output kernel steps.
+    """
+
+    __slots__ = ("d",)
 
     def __init__(self) -> None:
-        self.landed = True
-        self.maybe_landed = True
-        self._count_s = 0.0
-        self._accel_filt = (0.0, 0.0, 0.0)
+        self.d = np.zeros(LAND_SIZE)
+        self.d[LANDED] = self.d[MAYBE_LANDED] = 1.0
+
+    @property
+    def landed(self) -> bool:
+        """On the ground (ap.land_complete)."""
+        return bool(self.d[LANDED])
+
+    @landed.setter
+    def landed(self, value: bool) -> None:
+        self.d[LANDED] = 1.0 if value else 0.0
+
+    @property
+    def maybe_landed(self) -> bool:
+        """Low throttle and still for MAYBE_LANDED_S (ap.land_complete_maybe)."""
+        return bool(self.d[MAYBE_LANDED])
+
+    @maybe_landed.setter
+    def maybe_landed(self, value: bool) -> None:
+        self.d[MAYBE_LANDED] = 1.0 if value else 0.0
 
     def update(
         self,
@@ -37,33 +100,7 @@ class LandDetector:
         dt_s: float,
     ) -> bool:
         """One step; returns `landed`."""
-        a = dt_s / (dt_s + 1.0 / (2.0 * math.pi * ACCEL_FILTER_HZ))
-        f = self._accel_filt
-        self._accel_filt = (
-            f[0] + a * (accel_ned_m_s2[0] - f[0]),
-            f[1] + a * (accel_ned_m_s2[1] - f[1]),
-            f[2] + a * (accel_ned_m_s2[2] - f[2]),
-        )
-        if not armed:
-            self.landed = True
-            self.maybe_landed = True
-            self._count_s = 0.0
-            return True
-        if self.landed:
-            if spooled_up and throttle > 0.5 * throttle_hover:
-                self.landed = False
-                self.maybe_landed = False
-                self._count_s = 0.0
-            return self.landed
-        at_lower = limit_lower or throttle <= max(0.05, 0.25 * throttle_hover)
-        fa = self._accel_filt
-        stationary = math.sqrt(fa[0] ** 2 + fa[1] ** 2 + fa[2] ** 2) <= ACCEL_STATIONARY_M_S2
-        slow = abs(vel_d_m_s) < DESCENT_RATE_LOW_M_S
-        if at_lower and stationary and slow:
-            self._count_s += dt_s
-        else:
-            self._count_s = 0.0
-        self.maybe_landed = self._count_s >= MAYBE_LANDED_S
-        if self._count_s >= LAND_TRIGGER_S:
-            self.landed = True
-        return self.landed
+        a = accel_ned_m_s2
+        return land_step(self.d, bool(armed), float(throttle), float(throttle_hover),
+                         bool(spooled_up), bool(limit_lower), float(a[0]), float(a[1]),
+                         float(a[2]), float(vel_d_m_s), float(dt_s))  # fmt: skip

@@ -1,11 +1,17 @@
 """Cost of Autopilot.step in CPython (GUIDED hover and an AUTO leg on the sim, sensors included)
-and the in-process Loop's real-time factor (sim s per CPU s of this process)."""
+and the in-process Loop's real-time factor (sim s per CPU s of this process).
+
+Issue 3 target: Autopilot.step <= 25 µs in GUIDED hover and on an AUTO leg. The breakdown test
+times each stage of a step (estimator kernel + NavState, failsafes, flight mode incl. the
+position/altitude controller kernels, the inner-loop kernel: attitude -> rate -> mixer ->
+motors -> land detector, and the rest of `step`) in GUIDED, AUTO, LOITER and STABILIZE.
+"""
 
 import time
 
 import pytest
 
-from fcu.core import CopterMode
+from fcu.core import CopterMode, PilotInput
 from fcu.core.estimator.geodesy import ne_m_to_lla
 from fcu.core.mission import Cmd, Frame, MissionItem, MissionType
 
@@ -79,6 +85,113 @@ def test_autopilot_step_cost_on_an_auto_leg():
     per_step_us = _replay_us(loop.ap, frames)
     print(f"\nAutopilot.step: {per_step_us:.1f} µs per call over {len(frames)} calls (AUTO leg)")
     assert per_step_us > 0
+
+
+def _fly_to(kind: str):
+    """A Loop flying steadily in `kind` (guided / auto / loiter / stabilize)."""
+    from tests.integration.harness import Loop
+
+    loop = Loop()
+    loop.wait_ready()
+    if kind == "auto":
+        lat, lon = ne_m_to_lla(200.0, 0.0, loop.home.lat_deg, loop.home.lon_deg)
+        items = [MissionItem(Cmd.NAV_TAKEOFF, REL, z=10.0),
+                 MissionItem(Cmd.NAV_WAYPOINT, REL, x=lat, y=lon, z=10.0),
+                 MissionItem(Cmd.NAV_LAND, REL)]  # fmt: skip
+        assert loop.ap.replace_plan(MissionType.MISSION, items) == 0
+        loop.ap.set_mode(CopterMode.GUIDED)
+        loop.ap.arm()
+        loop.ap.start_mission()
+        loop.run(12.0)
+        return loop
+    loop.ap.set_mode(CopterMode.GUIDED)
+    loop.ap.arm()
+    loop.ap.takeoff(5.0)
+    loop.run(6.0)
+    if kind in ("loiter", "stabilize"):
+        # sticks centred at mid throttle; when the (single) input times out the RC failsafe
+        # only re-centres them (FS_THR_ENABLE 0), so the vehicle keeps flying the mode
+        loop.params.set("FS_THR_ENABLE", 0, save=False)
+        loop.ap.set_pilot_input(PilotInput(throttle=0.5))
+        loop.ap.set_mode(CopterMode.LOITER if kind == "loiter" else CopterMode.STABILIZE)
+    loop.run(1.0)
+    return loop
+
+
+def _stage_breakdown(loop, frames: list) -> tuple[float, dict[str, float]]:
+    """µs per step: total CPU time without timers (best of REPEATS), and the median per call
+    of each stage with perf_counter timers on (medians shrug off preemption by the other
+    processes sharing the machine); "rest" is the median step minus the stages' medians."""
+    import statistics
+
+    import fcu.core.autopilot as autopilot_module
+    from fcu.core.modes.base import ModeContext
+
+    ap = loop.ap
+    total = _replay_us(ap, frames)
+    calls: dict[str, list[float]] = {}
+    patched = []
+
+    def timed(fn, key):
+        samples = calls.setdefault(key, [])
+
+        def wrapper(*a, **k):
+            s = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                samples.append(time.perf_counter() - s)
+
+        return wrapper
+
+    # instances get an attribute hiding the method (deleted afterwards); the slotted
+    # ModeContext class and the module are patched and put back
+    for obj, name, key in (
+        (ap, "step", "step"),
+        (ap.estimator, "update", "estimator (kernel + NavState)"),
+        (ap, "_run_failsafes", "failsafes"),
+        (ap.mode, "run", "flight mode (run)"),
+        (ModeContext, "run_position", "  of which xy controller"),
+        (ModeContext, "run_altitude", "  of which z controller"),
+        (autopilot_module, "output_stage", "att/rate/mixer/motors/land kernel"),
+    ):
+        fn = getattr(obj, name)
+        patched.append((obj, name, fn))
+        setattr(obj, name, timed(fn, key))
+    try:
+        for _ in range(REPEATS):
+            base = ap._time_us
+            for k, f in enumerate(frames):
+                ap.step(type(f)(base + (k + 1) * 2500, f.imu, f.baro, f.mag, None, f.battery,
+                                f.truth))  # fmt: skip
+    finally:
+        for obj, name, fn in reversed(patched):
+            if isinstance(obj, type) or obj is autopilot_module:
+                setattr(obj, name, fn)
+            else:
+                delattr(obj, name)
+    med = {k: statistics.median(v) * 1e6 for k, v in calls.items() if v}
+    step_us = med.pop("step")
+    top = [k for k in med if not k.startswith("  ")]
+    med["rest of step (bookkeeping)"] = step_us - sum(med[k] for k in top)
+    med["step with timers (median)"] = step_us
+    return total, med
+
+
+def test_autopilot_step_breakdown_per_mode():
+    rows = []
+    for kind in ("guided", "auto", "loiter", "stabilize"):
+        loop = _fly_to(kind)
+        frames = _capture(loop, 3.0)
+        assert loop.ap.armed and loop.alt_m > 3.0  # really flying in that mode
+        rows.append((kind, loop.ap.mode.name, *_stage_breakdown(loop, frames)))
+    print(f"\nAutopilot.step per mode: µs per call, CPU time, best of {REPEATS} (target <= 25 µs);"
+          " stages: median µs per call with timers on")  # fmt: skip
+    for kind, name, total, parts in rows:
+        print(f"{kind:<10} ({name}) {total:6.1f} µs per step")
+        for key, us in parts.items():
+            print(f"    {key:<38}{us:6.1f}")
+    assert all(total > 0 for _, _, total, _ in rows)
 
 
 def test_in_process_loop_real_time_factor_in_hover():

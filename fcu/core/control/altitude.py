@@ -14,9 +14,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from fcu.core.control.attitude import sqrt_controller
-from fcu.core.control.pid import Pid, PidStatus
+import numpy as np
+from numba import njit
+
+from fcu.core.control.attitude import sqrt_controller_jit
+from fcu.core.control.pid import Pid, PidStatus, pid_step
 from fcu.core.geometry import GRAVITY_M_S2
+
+# gains array layout used by the kernel
+G_POS_P, G_SPEED_UP, G_SPEED_DN, G_ACCEL_MAX, G_ANGLE_BOOST = 0, 1, 2, 3, 4
 
 HOVER_LEARN_TC_S = 2.0
 
@@ -56,6 +62,26 @@ class AltitudeControlStatus:
     accel: PidStatus
 
 
+@njit(cache=True)
+def altitude_step(g: np.ndarray, vel_pid: np.ndarray, accel_pid: np.ndarray, pos_sp_d_m: float,
+                  vel_ff_d: float, accel_ff_d: float, throttle_hover: float, pos_d_m: float,
+                  vel_d_m_s: float, accel_d_m_s2: float, tilt_cos: float, dt_s: float,
+                  saturated: bool) -> tuple:  # fmt: skip
+    """One z update (NED down): returns (vel_sp m/s, accel_sp m/s², throttle 0..1)."""
+    err = pos_sp_d_m - pos_d_m
+    vel_sp = sqrt_controller_jit(err, g[G_POS_P], g[G_ACCEL_MAX]) + vel_ff_d
+    vel_sp = max(-g[G_SPEED_UP] * 1.5, min(g[G_SPEED_DN] * 1.5, vel_sp))
+    accel_sp = pid_step(vel_pid, vel_sp, vel_d_m_s, dt_s, saturated) + accel_ff_d
+    accel_sp = max(-2.0 * GRAVITY_M_S2, min(0.9 * GRAVITY_M_S2, accel_sp))
+    a_up_sp = -accel_sp
+    thr = throttle_hover * (1.0 + a_up_sp / GRAVITY_M_S2)
+    thr += pid_step(accel_pid, a_up_sp, -accel_d_m_s2, dt_s, saturated)
+    if g[G_ANGLE_BOOST] != 0.0:
+        thr /= max(tilt_cos, 0.5)
+    thr = 0.0 if thr < 0.0 else 1.0 if thr > 1.0 else thr
+    return vel_sp, accel_sp, thr
+
+
 class AltitudeController:
     """AC_PosControl-like z axis; keeps its own position target."""
 
@@ -63,6 +89,7 @@ class AltitudeController:
         "_accel_pid",
         "_accel_sp",
         "_g",
+        "_garr",
         "_vel_pid",
         "_vel_sp",
         "accel_ff_d",
@@ -87,6 +114,10 @@ class AltitudeController:
     def set_gains(self, gains: AltitudeGains) -> None:
         """Apply new gains."""
         self._g = gains
+        boost = 1.0 if gains.angle_boost else 0.0
+        self._garr = np.array(
+            [gains.pos_p, gains.speed_up_m_s, gains.speed_dn_m_s, gains.accel_max_m_s2, boost]
+        )
         self._vel_pid.set_gains(gains.vel_p, gains.vel_i, 0.0, imax=gains.vel_imax_m_s2)
         self._accel_pid.set_gains(
             gains.acc_p,
@@ -138,23 +169,13 @@ class AltitudeController:
         limit_upper: bool = False,
     ) -> float:
         """Return collective thrust fraction 0..1. accel_d is kinematic accel (NED down)."""
-        g = self._g
-        # keep the target within reach (leash): no more than what the P loop can cover
-        err = self.pos_sp_d_m - pos_d_m
-        vel_sp = sqrt_controller(err, g.pos_p, g.accel_max_m_s2) + self.vel_ff_d
-        vel_sp = max(-g.speed_up_m_s * 1.5, min(g.speed_dn_m_s * 1.5, vel_sp))
+        vel_sp, accel_sp, thr = altitude_step(
+            self._garr, self._vel_pid.s, self._accel_pid.s, self.pos_sp_d_m, self.vel_ff_d,
+            self.accel_ff_d, self.throttle_hover, pos_d_m, vel_d_m_s, accel_d_m_s2, tilt_cos,
+            dt_s, limit_lower or limit_upper,
+        )  # fmt: skip
         self._vel_sp = vel_sp
-        sat = limit_lower or limit_upper
-        accel_sp = self._vel_pid.update(vel_sp, vel_d_m_s, dt_s, saturated=sat) + self.accel_ff_d
-        accel_sp = max(-2.0 * GRAVITY_M_S2, min(0.9 * GRAVITY_M_S2, accel_sp))
         self._accel_sp = accel_sp
-        a_up_sp = -accel_sp
-        hover = self.throttle_hover
-        thr = hover * (1.0 + a_up_sp / GRAVITY_M_S2)
-        thr += self._accel_pid.update(a_up_sp, -accel_d_m_s2, dt_s, saturated=sat)
-        if g.angle_boost:
-            thr /= max(tilt_cos, 0.5)
-        thr = 0.0 if thr < 0.0 else 1.0 if thr > 1.0 else thr
         self.throttle = thr
         return thr
 

@@ -18,6 +18,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+from numba import njit
+
 Vec4 = tuple[float, float, float, float]
 
 
@@ -65,74 +68,105 @@ def _factors(frame: str) -> tuple[Vec4, Vec4, Vec4]:
     return r4, p4, y4  # type: ignore[return-value]
 
 
-class Mixer:
-    """Pure quad mixer for one frame type."""
+# Layout of the mixer's float64 array: per-motor factors, then the last mix's result.
+ROLL_F, PITCH_F, YAW_F, THRUST, LIM_RP, LIM_YAW, LIM_LO, LIM_HI = 0, 4, 8, 12, 16, 17, 18, 19
+MIX_COUNT = 20  # mixes done: tells a cached MixerOutput it is stale
+MIX_SIZE = 21
 
-    __slots__ = ("frame", "last", "pitch_factor", "roll_factor", "yaw_factor")
+
+@njit(cache=True)
+def mixer_step(m: np.ndarray, roll: float, pitch: float, yaw: float, throttle: float) -> None:
+    """Mix normalised torques (±1) and collective (0..1) into `m` (layout above) in place.
+
+    Non-finite input leaves the last result untouched.
+    """
+    if not (
+        math.isfinite(roll) and math.isfinite(pitch) and math.isfinite(yaw)
+        and math.isfinite(throttle)
+    ):  # fmt: skip
+        return
+    limit_rp = limit_yaw = limit_lo = limit_hi = False
+    thr = throttle
+    if thr < 0.0:
+        thr, limit_lo = 0.0, True
+    elif thr > 1.0:
+        thr, limit_hi = 1.0, True
+    rp0 = roll * m[ROLL_F] + pitch * m[PITCH_F]
+    rp1 = roll * m[ROLL_F + 1] + pitch * m[PITCH_F + 1]
+    rp2 = roll * m[ROLL_F + 2] + pitch * m[PITCH_F + 2]
+    rp3 = roll * m[ROLL_F + 3] + pitch * m[PITCH_F + 3]
+    rp_hi = max(max(max(rp0, rp1), rp2), rp3)
+    rp_lo = min(min(min(rp0, rp1), rp2), rp3)
+    spread = rp_hi - rp_lo
+    if spread > 1.0:
+        scale = 1.0 / spread
+        rp0, rp1, rp2, rp3 = rp0 * scale, rp1 * scale, rp2 * scale, rp3 * scale
+        rp_hi *= scale
+        rp_lo *= scale
+        limit_rp = True
+    # collective kept inside the headroom roll/pitch need
+    if thr + rp_hi > 1.0:
+        thr = 1.0 - rp_hi
+        limit_hi = True
+    if thr + rp_lo < 0.0:
+        thr = -rp_lo
+        limit_lo = True
+    rp = (rp0, rp1, rp2, rp3)
+    # yaw gets what is left
+    y_scale = 1.0
+    if yaw != 0.0:
+        for i in range(4):
+            mi = thr + rp[i]
+            contrib = yaw * m[YAW_F + i]
+            if contrib > 0.0:
+                room = 1.0 - mi
+                if contrib > room:
+                    y_scale = min(y_scale, max(0.0, room) / contrib)
+            elif contrib < 0.0:
+                room = mi
+                if -contrib > room:
+                    y_scale = min(y_scale, max(0.0, room) / -contrib)
+    if y_scale < 1.0:
+        limit_yaw = True
+    y = yaw * y_scale
+    for i in range(4):
+        v = thr + rp[i] + y * m[YAW_F + i]
+        v = v if v > 0.0 else 0.0  # as min(1, max(0, v)), -0.0 and NaN included
+        m[THRUST + i] = v if v < 1.0 else 1.0
+    m[LIM_RP] = 1.0 if limit_rp else 0.0
+    m[LIM_YAW] = 1.0 if limit_yaw else 0.0
+    m[LIM_LO] = 1.0 if limit_lo else 0.0
+    m[LIM_HI] = 1.0 if limit_hi else 0.0
+    m[MIX_COUNT] += 1.0
+
+
+class Mixer:
+    """Pure quad mixer for one frame type (factors and last result in the float64 array `m`)."""
+
+    __slots__ = ("_last", "_last_count", "frame", "m", "pitch_factor", "roll_factor", "yaw_factor")
 
     def __init__(self, frame: str = "X") -> None:
         self.frame = "X" if frame.upper() == "X" else frame
         self.roll_factor, self.pitch_factor, self.yaw_factor = _factors(frame)
-        self.last = MixerOutput((0.0, 0.0, 0.0, 0.0), False, False, False, False)
+        self.m = np.zeros(MIX_SIZE)
+        self.m[ROLL_F : ROLL_F + 4] = self.roll_factor
+        self.m[PITCH_F : PITCH_F + 4] = self.pitch_factor
+        self.m[YAW_F : YAW_F + 4] = self.yaw_factor
+        self._last = MixerOutput((0.0, 0.0, 0.0, 0.0), False, False, False, False)
+        self._last_count = 0.0
+
+    @property
+    def last(self) -> MixerOutput:
+        """Result of the last mix (all zero / unlimited before the first), built when asked."""
+        v = self.m.tolist()
+        if v[MIX_COUNT] != self._last_count:
+            self._last_count = v[MIX_COUNT]
+            self._last = MixerOutput((v[THRUST], v[THRUST + 1], v[THRUST + 2], v[THRUST + 3]),
+                                     bool(v[LIM_RP]), bool(v[LIM_YAW]), bool(v[LIM_LO]),
+                                     bool(v[LIM_HI]))  # fmt: skip
+        return self._last
 
     def mix(self, roll: float, pitch: float, yaw: float, throttle: float) -> MixerOutput:
         """Mix normalised torques (±1) and collective (0..1 thrust fraction)."""
-        if not (
-            math.isfinite(roll) and math.isfinite(pitch) and math.isfinite(yaw)
-            and math.isfinite(throttle)
-        ):  # fmt: skip
-            return self.last
-        rf, pf, yf = self.roll_factor, self.pitch_factor, self.yaw_factor
-        limit_rp = limit_yaw = limit_lo = limit_hi = False
-        thr = throttle
-        if thr < 0.0:
-            thr, limit_lo = 0.0, True
-        elif thr > 1.0:
-            thr, limit_hi = 1.0, True
-        rp = [
-            roll * rf[0] + pitch * pf[0],
-            roll * rf[1] + pitch * pf[1],
-            roll * rf[2] + pitch * pf[2],
-            roll * rf[3] + pitch * pf[3],
-        ]
-        rp_hi = max(rp)
-        rp_lo = min(rp)
-        spread = rp_hi - rp_lo
-        if spread > 1.0:
-            scale = 1.0 / spread
-            rp = [v * scale for v in rp]
-            rp_hi *= scale
-            rp_lo *= scale
-            limit_rp = True
-        # collective kept inside the headroom roll/pitch need
-        if thr + rp_hi > 1.0:
-            thr = 1.0 - rp_hi
-            limit_hi = True
-        if thr + rp_lo < 0.0:
-            thr = -rp_lo
-            limit_lo = True
-        # yaw gets what is left
-        y_scale = 1.0
-        if yaw != 0.0:
-            for i in range(4):
-                m = thr + rp[i]
-                contrib = yaw * yf[i]
-                if contrib > 0.0:
-                    room = 1.0 - m
-                    if contrib > room:
-                        y_scale = min(y_scale, max(0.0, room) / contrib)
-                elif contrib < 0.0:
-                    room = m
-                    if -contrib > room:
-                        y_scale = min(y_scale, max(0.0, room) / -contrib)
-        if y_scale < 1.0:
-            limit_yaw = True
-        y = yaw * y_scale
-        out = []
-        for i in range(4):
-            v = thr + rp[i] + y * yf[i]
-            v = v if v > 0.0 else 0.0  # as min(1, max(0, v)), -0.0 and NaN included
-            out.append(v if v < 1.0 else 1.0)
-        res = MixerOutput((out[0], out[1], out[2], out[3]), limit_rp, limit_yaw, limit_lo, limit_hi)  # type: ignore[arg-type]
-        self.last = res
-        return res
+        mixer_step(self.m, float(roll), float(pitch), float(yaw), float(throttle))
+        return self.last

@@ -14,15 +14,102 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+from numba import njit
+
 _TWO_PI = 2.0 * math.pi
 
+# Layout of a PID's flat float64 state (gains first, then state), so numba kernels of the
+# controllers that own PIDs update them in place in one call.
+KP, KI, KD, FF, IMAX, FILT_T_HZ, FILT_E_HZ, FILT_D_HZ = 0, 1, 2, 3, 4, 5, 6, 7
+ALPHA_DT, ALPHA_T, ALPHA_E, ALPHA_D = 8, 9, 10, 11  # blend factors cached for one dt
+INTEGRAL, INITIALISED, TARGET_FILT, ERR_FILT, D_FILT, LAST_MEAS = 12, 13, 14, 15, 16, 17
+MEAS, LAST_OUTPUT, P_TERM, D_TERM, FF_TERM, LIMITED = 18, 19, 20, 21, 22, 23
+PID_SIZE = 24
 
+
+@njit(cache=True)
 def lowpass_alpha(cutoff_hz: float, dt_s: float) -> float:
     """First-order low-pass blend factor for one step (1.0 = filter off)."""
     if cutoff_hz <= 0.0:
         return 1.0
     rc = 1.0 / (_TWO_PI * cutoff_hz)
     return dt_s / (dt_s + rc)
+
+
+@njit(cache=True)
+def pid_clamp_integral(s: np.ndarray, value: float) -> None:
+    """Integrator := value limited to ±IMAX (as max(-imax, min(imax, value)))."""
+    imax = s[IMAX]
+    v = value if value < imax else imax
+    s[INTEGRAL] = v if v > -imax else -imax
+
+
+@njit(cache=True)
+def pid_reset(s: np.ndarray, integrator: float) -> None:
+    """Forget filter and derivative history; set the integrator (clamped to ±imax)."""
+    pid_clamp_integral(s, integrator)
+    for k in range(INITIALISED, PID_SIZE):
+        s[k] = 0.0
+
+
+@njit(cache=True)
+def pid_step(s: np.ndarray, target: float, measurement: float, dt_s: float,
+             saturated: bool) -> float:  # fmt: skip
+    """One AC_PID update of the PID stored in `s` (layout above); returns the output."""
+    if not (
+        math.isfinite(target) and math.isfinite(measurement) and math.isfinite(dt_s)
+        and dt_s > 0.0
+    ):  # fmt: skip
+        return s[LAST_OUTPUT]
+    if s[INITIALISED] == 0.0:
+        s[INITIALISED] = 1.0
+        target_filt = target
+        s[TARGET_FILT] = target
+        err = target - measurement
+        s[ERR_FILT] = err
+        s[LAST_MEAS] = measurement
+        d_filt = 0.0
+        s[D_FILT] = 0.0
+    else:
+        if dt_s != s[ALPHA_DT]:  # the loop rate is fixed: recompute only on a change
+            s[ALPHA_DT] = dt_s
+            s[ALPHA_T] = lowpass_alpha(s[FILT_T_HZ], dt_s)
+            s[ALPHA_E] = lowpass_alpha(s[FILT_E_HZ], dt_s)
+            s[ALPHA_D] = lowpass_alpha(s[FILT_D_HZ], dt_s)
+        target_filt = s[TARGET_FILT]
+        target_filt += s[ALPHA_T] * (target - target_filt)
+        s[TARGET_FILT] = target_filt
+        err = s[ERR_FILT]
+        err += s[ALPHA_E] * ((target_filt - measurement) - err)
+        s[ERR_FILT] = err
+        meas_rate = (measurement - s[LAST_MEAS]) / dt_s
+        s[LAST_MEAS] = measurement
+        d_filt = s[D_FILT]
+        d_filt += s[ALPHA_D] * (-meas_rate - d_filt)
+        s[D_FILT] = d_filt
+    s[MEAS] = measurement
+    ki = s[KI]
+    if ki > 0.0:
+        delta = ki * err * dt_s
+        integral = s[INTEGRAL]
+        # only shrink while saturated (AC_PID limit flag)
+        if not saturated or delta * integral < 0.0:
+            pid_clamp_integral(s, integral + delta)
+        integral = s[INTEGRAL]
+    else:
+        integral = 0.0
+        s[INTEGRAL] = 0.0
+    s[LIMITED] = 1.0 if saturated else 0.0
+    p_term = s[KP] * err
+    d_term = s[KD] * d_filt
+    ff_term = s[FF] * target_filt
+    s[P_TERM] = p_term
+    s[D_TERM] = d_term
+    s[FF_TERM] = ff_term
+    out = p_term + integral + d_term + ff_term
+    s[LAST_OUTPUT] = out
+    return out
 
 
 @dataclass(frozen=True, slots=True)
@@ -40,35 +127,45 @@ class PidStatus:
     limited: bool
 
 
-class Pid:
-    """Single-axis PID; pure, one instance per loop axis."""
+def pid_status(s: np.ndarray) -> PidStatus:
+    """PidStatus of the PID stored in `s`."""
+    v = s.tolist()
+    return PidStatus(
+        target=v[TARGET_FILT], actual=v[MEAS], error=v[ERR_FILT], p=v[P_TERM], i=v[INTEGRAL],
+        d=v[D_TERM], ff=v[FF_TERM], output=v[LAST_OUTPUT], limited=bool(v[LIMITED]),
+    )  # fmt: skip
 
-    __slots__ = (
-        "_alpha_d",
-        "_alpha_dt_s",
-        "_alpha_e",
-        "_alpha_t",
-        "_d_filt",
-        "_d_term",
-        "_err_filt",
-        "_ff_term",
-        "_filt_d_hz",
-        "_filt_e_hz",
-        "_filt_t_hz",
-        "_initialised",
-        "_integral",
-        "_last_meas",
-        "_last_output",
-        "_limited",
-        "_meas",
-        "_p_term",
-        "_target_filt",
-        "ff",
-        "imax",
-        "kd",
-        "ki",
-        "kp",
-    )
+
+def _gain_property(index: int, doc: str, *, drops_alphas: bool = False) -> property:
+    def get(self: Pid) -> float:
+        return float(self.s[index])
+
+    def set_(self: Pid, value: float) -> None:
+        self.s[index] = value
+        if drops_alphas:
+            self.s[ALPHA_DT] = -1.0
+
+    return property(get, set_, doc=doc)
+
+
+class Pid:
+    """Single-axis PID; pure, one instance per loop axis.
+
+    State lives in the float64 array `s` (layout: the module's index constants) so that the
+    controllers' numba kernels can run several PIDs in one call; `update` is one kernel call.
+    """
+
+    __slots__ = ("s",)
+
+    kp = _gain_property(KP, "Proportional gain.")
+    ki = _gain_property(KI, "Integral gain (per s).")
+    kd = _gain_property(KD, "Derivative gain (s).")
+    ff = _gain_property(FF, "Feed-forward gain on the filtered target.")
+    imax = _gain_property(IMAX, "Integrator limit (output units).")
+    # Filter cut-offs (Hz, 0 = off); setting one drops the cached blend factors.
+    filt_t_hz = _gain_property(FILT_T_HZ, "Target filter (Hz, 0 off).", drops_alphas=True)
+    filt_e_hz = _gain_property(FILT_E_HZ, "Error filter (Hz, 0 off).", drops_alphas=True)
+    filt_d_hz = _gain_property(FILT_D_HZ, "Derivative filter (Hz, 0 off).", drops_alphas=True)
 
     def __init__(
         self,
@@ -82,12 +179,18 @@ class Pid:
         filt_e_hz: float = 0.0,
         filt_d_hz: float = 0.0,
     ) -> None:
-        self.kp, self.ki, self.kd, self.ff = kp, ki, kd, ff
-        self.imax = imax
-        self.filt_t_hz, self.filt_e_hz, self.filt_d_hz = filt_t_hz, filt_e_hz, filt_d_hz
-        self._alpha_dt_s = -1.0  # filter blend factors cached for this dt (recomputed on change)
-        self._alpha_t = self._alpha_e = self._alpha_d = 1.0
+        self.s = np.zeros(PID_SIZE)
+        s = self.s
+        s[ALPHA_T] = s[ALPHA_E] = s[ALPHA_D] = 1.0
+        self._put_gains(kp, ki, kd, ff, imax, filt_t_hz, filt_e_hz, filt_d_hz)
         self.reset()
+
+    def _put_gains(self, kp: float, ki: float, kd: float, ff: float, imax: float,
+                   filt_t_hz: float, filt_e_hz: float, filt_d_hz: float) -> None:  # fmt: skip
+        s = self.s
+        s[KP], s[KI], s[KD], s[FF], s[IMAX] = kp, ki, kd, ff, imax
+        s[FILT_T_HZ], s[FILT_E_HZ], s[FILT_D_HZ] = filt_t_hz, filt_e_hz, filt_d_hz
+        s[ALPHA_DT] = -1.0
 
     def set_gains(
         self,
@@ -102,120 +205,24 @@ class Pid:
         filt_d_hz: float = 0.0,
     ) -> None:
         """Change gains without touching the state (the integrator is re-clamped)."""
-        self.kp, self.ki, self.kd, self.ff = kp, ki, kd, ff
-        self.imax = imax
-        self.filt_t_hz, self.filt_e_hz, self.filt_d_hz = filt_t_hz, filt_e_hz, filt_d_hz
-        self._alpha_dt_s = -1.0
-        self._integral = max(-imax, min(imax, self._integral))
+        self._put_gains(kp, ki, kd, ff, imax, filt_t_hz, filt_e_hz, filt_d_hz)
+        pid_clamp_integral(self.s, float(self.s[INTEGRAL]))
 
     def reset(self, integrator: float = 0.0) -> None:
         """Forget filter and derivative history; set the integrator (clamped to ±imax)."""
-        self._integral = max(-self.imax, min(self.imax, integrator))
-        self._initialised = False
-        self._target_filt = 0.0
-        self._err_filt = 0.0
-        self._d_filt = 0.0
-        self._last_meas = 0.0
-        self._meas = 0.0
-        self._last_output = 0.0
-        self._p_term = 0.0
-        self._d_term = 0.0
-        self._ff_term = 0.0
-        self._limited = False
-
-    # Filter cut-offs (Hz, 0 = off); setting one drops the cached blend factors.
-    @property
-    def filt_t_hz(self) -> float:
-        return self._filt_t_hz
-
-    @filt_t_hz.setter
-    def filt_t_hz(self, hz: float) -> None:
-        self._filt_t_hz = hz
-        self._alpha_dt_s = -1.0
-
-    @property
-    def filt_e_hz(self) -> float:
-        return self._filt_e_hz
-
-    @filt_e_hz.setter
-    def filt_e_hz(self, hz: float) -> None:
-        self._filt_e_hz = hz
-        self._alpha_dt_s = -1.0
-
-    @property
-    def filt_d_hz(self) -> float:
-        return self._filt_d_hz
-
-    @filt_d_hz.setter
-    def filt_d_hz(self, hz: float) -> None:
-        self._filt_d_hz = hz
-        self._alpha_dt_s = -1.0
+        pid_reset(self.s, float(integrator))
 
     @property
     def integrator(self) -> float:
         """Current integral term (output units)."""
-        return self._integral
+        return float(self.s[INTEGRAL])
 
     def update(
         self, target: float, measurement: float, dt_s: float, *, saturated: bool = False
     ) -> float:
         """One step; returns the output. `saturated`: the actuator is at a limit this cycle."""
-        isfinite = math.isfinite
-        if not (isfinite(target) and isfinite(measurement) and isfinite(dt_s) and dt_s > 0.0):
-            return self._last_output
-        if not self._initialised:
-            self._initialised = True
-            target_filt = self._target_filt = target
-            err = self._err_filt = target - measurement
-            self._last_meas = measurement
-            d_filt = self._d_filt = 0.0
-        else:
-            if dt_s != self._alpha_dt_s:  # the loop rate is fixed: recompute only on a change
-                self._alpha_dt_s = dt_s
-                self._alpha_t = lowpass_alpha(self._filt_t_hz, dt_s)
-                self._alpha_e = lowpass_alpha(self._filt_e_hz, dt_s)
-                self._alpha_d = lowpass_alpha(self._filt_d_hz, dt_s)
-            target_filt = self._target_filt
-            target_filt += self._alpha_t * (target - target_filt)
-            self._target_filt = target_filt
-            err = self._err_filt
-            err += self._alpha_e * ((target_filt - measurement) - err)
-            self._err_filt = err
-            meas_rate = (measurement - self._last_meas) / dt_s
-            self._last_meas = measurement
-            d_filt = self._d_filt
-            d_filt += self._alpha_d * (-meas_rate - d_filt)
-            self._d_filt = d_filt
-        self._meas = measurement
-        ki = self.ki
-        if ki > 0.0:
-            delta = ki * err * dt_s
-            integral = self._integral
-            # only shrink while saturated (AC_PID limit flag)
-            if not saturated or delta * integral < 0.0:
-                imax = self.imax
-                integral = max(-imax, min(imax, integral + delta))
-                self._integral = integral
-        else:
-            integral = self._integral = 0.0
-        self._limited = saturated
-        p_term = self._p_term = self.kp * err
-        d_term = self._d_term = self.kd * d_filt
-        ff_term = self._ff_term = self.ff * target_filt
-        out = p_term + integral + d_term + ff_term
-        self._last_output = out
-        return out
+        return pid_step(self.s, float(target), float(measurement), float(dt_s), bool(saturated))
 
     def status(self) -> PidStatus:
         """Terms of the last update."""
-        return PidStatus(
-            target=self._target_filt,
-            actual=self._meas,
-            error=self._err_filt,
-            p=self._p_term,
-            i=self._integral,
-            d=self._d_term,
-            ff=self._ff_term,
-            output=self._last_output,
-            limited=self._limited,
-        )
+        return pid_status(self.s)

@@ -14,9 +14,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from fcu.core.control.attitude import sqrt_controller
-from fcu.core.control.pid import Pid, PidStatus
+import numpy as np
+from numba import njit
+
+from fcu.core.control.attitude import sqrt_controller_jit
+from fcu.core.control.pid import Pid, PidStatus, pid_step
 from fcu.core.geometry import GRAVITY_M_S2
+
+# gains array layout (PositionGains in order, then the derived accel limit)
+G_POS_P, G_SPEED_MAX, G_ACCEL_LIMIT = 0, 1, 2
 
 
 @dataclass(frozen=True, slots=True)
@@ -47,12 +53,58 @@ class PositionControlStatus:
     vel_e: PidStatus
 
 
+@njit(cache=True)
+def position_step(g: np.ndarray, vn_pid: np.ndarray, ve_pid: np.ndarray, sp_n: float,
+                  sp_e: float, ff_vn: float, ff_ve: float, ff_an: float, ff_ae: float,
+                  pos_n: float, pos_e: float, vel_n: float, vel_e: float, yaw_rad: float,
+                  dt_s: float, saturated: bool) -> tuple:  # fmt: skip
+    """One NE update: returns (pos_sp N, E (leashed), vel_sp N, E, accel_sp N, E, roll, pitch).
+
+    `g` holds POS_P, the speed limit (m/s) and the accel limit (m/s²); metres NED, radians.
+    """
+    pos_p = g[G_POS_P]
+    speed_max = g[G_SPEED_MAX]
+    a_lim = g[G_ACCEL_LIMIT]
+    en = sp_n - pos_n
+    ee = sp_e - pos_e
+    dist = math.hypot(en, ee)
+    # leash: don't let the target run away from the vehicle
+    leash = 5.0 * max(1.0, speed_max / max(pos_p, 0.1))
+    if dist > leash:
+        k = leash / dist
+        sp_n, sp_e = pos_n + en * k, pos_e + ee * k
+        en, ee, dist = en * k, ee * k, leash
+    if dist > 1e-9:
+        v = sqrt_controller_jit(dist, pos_p, a_lim)
+        vn, ve = en / dist * v, ee / dist * v
+    else:
+        vn = ve = 0.0
+    vn += ff_vn
+    ve += ff_ve
+    sp = math.hypot(vn, ve)
+    vmax = speed_max * 1.2
+    if sp > vmax:
+        vn, ve = vn * vmax / sp, ve * vmax / sp
+    an = pid_step(vn_pid, vn, vel_n, dt_s, saturated) + ff_an
+    ae = pid_step(ve_pid, ve, vel_e, dt_s, saturated) + ff_ae
+    amag = math.hypot(an, ae)
+    if amag > a_lim:
+        an, ae = an * a_lim / amag, ae * a_lim / amag
+    cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
+    a_fwd = cy * an + sy * ae
+    a_right = -sy * an + cy * ae
+    pitch = math.atan(-a_fwd / GRAVITY_M_S2)
+    roll = math.atan(a_right * math.cos(pitch) / GRAVITY_M_S2)
+    return sp_n, sp_e, vn, ve, an, ae, roll, pitch
+
+
 class PositionController:
     """AC_PosControl-like NE controller with its own position target."""
 
     __slots__ = (
         "_accel_sp",
         "_g",
+        "_garr",
         "_pitch",
         "_roll",
         "_ve_pid",
@@ -78,6 +130,7 @@ class PositionController:
     def set_gains(self, gains: PositionGains) -> None:
         """Apply new gains."""
         self._g = gains
+        self._garr = np.array([gains.pos_p, gains.speed_max_m_s, self.accel_limit_m_s2])
         for pid in (self._vn_pid, self._ve_pid):
             pid.set_gains(
                 gains.vel_p, gains.vel_i, gains.vel_d,
@@ -135,40 +188,16 @@ class PositionController:
         saturated: bool = False,
     ) -> tuple[float, float]:
         """Return (roll_sp, pitch_sp) in radians."""
-        g = self._g
-        a_lim = self.accel_limit_m_s2
-        en = self.pos_sp_ne_m[0] - pos_ne_m[0]
-        ee = self.pos_sp_ne_m[1] - pos_ne_m[1]
-        dist = math.hypot(en, ee)
-        # leash: don't let the target run away from the vehicle
-        leash = 5.0 * max(1.0, g.speed_max_m_s / max(g.pos_p, 0.1))
-        if dist > leash:
-            k = leash / dist
-            self.pos_sp_ne_m = (pos_ne_m[0] + en * k, pos_ne_m[1] + ee * k)
-            en, ee, dist = en * k, ee * k, leash
-        if dist > 1e-9:
-            v = sqrt_controller(dist, g.pos_p, a_lim)
-            vn, ve = en / dist * v, ee / dist * v
-        else:
-            vn = ve = 0.0
-        vn += self.vel_ff_ne[0]
-        ve += self.vel_ff_ne[1]
-        sp = math.hypot(vn, ve)
-        vmax = g.speed_max_m_s * 1.2
-        if sp > vmax:
-            vn, ve = vn * vmax / sp, ve * vmax / sp
+        sp, ff, ffa = self.pos_sp_ne_m, self.vel_ff_ne, self.accel_ff_ne
+        sp_n, sp_e, vn, ve, an, ae, roll, pitch = position_step(
+            self._garr, self._vn_pid.s, self._ve_pid.s, sp[0], sp[1], ff[0], ff[1], ffa[0],
+            ffa[1], pos_ne_m[0], pos_ne_m[1], vel_ne_m_s[0], vel_ne_m_s[1], yaw_rad, dt_s,
+            saturated,
+        )  # fmt: skip
+        if sp_n != sp[0] or sp_e != sp[1]:
+            self.pos_sp_ne_m = (sp_n, sp_e)
         self._vel_sp = (vn, ve)
-        an = self._vn_pid.update(vn, vel_ne_m_s[0], dt_s, saturated=saturated) + self.accel_ff_ne[0]
-        ae = self._ve_pid.update(ve, vel_ne_m_s[1], dt_s, saturated=saturated) + self.accel_ff_ne[1]
-        amag = math.hypot(an, ae)
-        if amag > a_lim:
-            an, ae = an * a_lim / amag, ae * a_lim / amag
         self._accel_sp = (an, ae)
-        cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
-        a_fwd = cy * an + sy * ae
-        a_right = -sy * an + cy * ae
-        pitch = math.atan(-a_fwd / GRAVITY_M_S2)
-        roll = math.atan(a_right * math.cos(pitch) / GRAVITY_M_S2)
         self._roll, self._pitch = roll, pitch
         return roll, pitch
 

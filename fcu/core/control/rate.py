@@ -8,7 +8,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from fcu.core.control.pid import Pid, PidStatus
+import numpy as np
+from numba import njit
+
+from fcu.core.control.pid import Pid, PidStatus, pid_reset, pid_step
 from fcu.core.geometry import Vec3
 
 
@@ -35,15 +38,49 @@ class RateControlStatus:
     yaw: PidStatus
 
 
+@njit(cache=True)
+def _unit(v: float) -> float:
+    return -1.0 if v < -1.0 else 1.0 if v > 1.0 else v
+
+
+@njit(cache=True)
+def rate_step(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray, torque: np.ndarray,
+              sp_x: float, sp_y: float, sp_z: float, rate_x: float, rate_y: float,
+              rate_z: float, dt_s: float, sat_roll: bool, sat_pitch: bool,
+              sat_yaw: bool) -> None:  # fmt: skip
+    """Three PID arrays (pid layout) on body rates; normalised torque (±1) into `torque`."""
+    torque[0] = _unit(pid_step(roll, sp_x, rate_x, dt_s, sat_roll))
+    torque[1] = _unit(pid_step(pitch, sp_y, rate_y, dt_s, sat_pitch))
+    torque[2] = _unit(pid_step(yaw, sp_z, rate_z, dt_s, sat_yaw))
+
+
+@njit(cache=True)
+def rate_relax(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> None:
+    """Zero the three integrators (and filter history), as `Pid.reset(0.0)`."""
+    pid_reset(roll, 0.0)
+    pid_reset(pitch, 0.0)
+    pid_reset(yaw, 0.0)
+
+
 class RateController:
     """Three AC_PID-style loops on body rates."""
 
-    __slots__ = ("_pitch", "_roll", "_yaw", "torque_norm")
+    __slots__ = ("_pitch", "_roll", "_yaw", "torque")
 
     def __init__(self, roll: RateGains, pitch: RateGains, yaw: RateGains) -> None:
         self._roll, self._pitch, self._yaw = Pid(), Pid(), Pid()
         self.set_gains(roll, pitch, yaw)
-        self.torque_norm: Vec3 = (0.0, 0.0, 0.0)
+        self.torque = np.zeros(3)  # last normalised torque (roll, pitch, yaw)
+
+    @property
+    def pid_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The roll, pitch and yaw PID state arrays (for the fused output kernel)."""
+        return self._roll.s, self._pitch.s, self._yaw.s
+
+    @property
+    def torque_norm(self) -> Vec3:
+        """Normalised torque (roll, pitch, yaw) of the last update."""
+        return tuple(self.torque.tolist())  # type: ignore[return-value]
 
     def set_gains(self, roll: RateGains, pitch: RateGains, yaw: RateGains) -> None:
         """Apply new gains (state kept)."""
@@ -62,30 +99,23 @@ class RateController:
         saturated: tuple[bool, bool, bool] = (False, False, False),
     ) -> Vec3:
         """Return normalised torque (roll, pitch, yaw), each clamped to ±1."""
-        r = self._roll.update(rate_sp_frd_rad_s[0], rate_frd_rad_s[0], dt_s, saturated=saturated[0])
-        p = self._pitch.update(
-            rate_sp_frd_rad_s[1], rate_frd_rad_s[1], dt_s, saturated=saturated[1]
-        )
-        y = self._yaw.update(rate_sp_frd_rad_s[2], rate_frd_rad_s[2], dt_s, saturated=saturated[2])
-        out = (
-            -1.0 if r < -1.0 else 1.0 if r > 1.0 else r,
-            -1.0 if p < -1.0 else 1.0 if p > 1.0 else p,
-            -1.0 if y < -1.0 else 1.0 if y > 1.0 else y,
-        )
-        self.torque_norm = out
-        return out
+        sp, r = rate_sp_frd_rad_s, rate_frd_rad_s
+        rate_step(self._roll.s, self._pitch.s, self._yaw.s, self.torque, float(sp[0]),
+                  float(sp[1]), float(sp[2]), float(r[0]), float(r[1]), float(r[2]),
+                  float(dt_s), bool(saturated[0]), bool(saturated[1]),
+                  bool(saturated[2]))  # fmt: skip
+        return self.torque_norm
 
     def reset(self) -> None:
         """Clear integrators and filters (on arming, on landing)."""
         self._roll.reset()
         self._pitch.reset()
         self._yaw.reset()
-        self.torque_norm = (0.0, 0.0, 0.0)
+        self.torque[:] = 0.0
 
     def relax_integrators(self) -> None:
         """Zero the integrators only (ArduCopter does this while landed)."""
-        for pid in (self._roll, self._pitch, self._yaw):
-            pid.reset(0.0)
+        rate_relax(self._roll.s, self._pitch.s, self._yaw.s)
 
     def status(self) -> RateControlStatus:
         """PID terms of the last update."""

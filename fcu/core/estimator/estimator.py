@@ -10,12 +10,25 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import product
 
+import numpy as np
+from numba import njit
+
+from fcu.core import geometry_jit as gj
 from fcu.core.control.pid import lowpass_alpha
-from fcu.core.estimator.attitude import AttitudeFilter
+from fcu.core.estimator import attitude as att_layout
+from fcu.core.estimator import position as pos_layout
+from fcu.core.estimator.attitude import AttitudeFilter, attitude_filter_step
 from fcu.core.estimator.geodesy import lla_to_ne_m, ne_m_to_lla, pressure_to_altitude_m
-from fcu.core.estimator.navstate import NavHealth, NavState
-from fcu.core.estimator.position import PositionFilter
+from fcu.core.estimator.navstate import NavHealth, NavState, make_nav_state
+from fcu.core.estimator.position import (
+    AXIS_SIZE,
+    PositionFilter,
+    axis_propagate,
+    filter_fuse,
+    filter_predict,
+)
 from fcu.core.geometry import (
     GRAVITY_M_S2,
     Vec3,
@@ -24,6 +37,7 @@ from fcu.core.geometry import (
     quat_normalize,
     quat_rotate,
     quat_to_euler,
+    tilt_rad,
 )
 from fcu.core.sensors import SensorFrame
 
@@ -32,6 +46,98 @@ SENSOR_TIMEOUT_US = 500_000
 GPS_TIMEOUT_US = 1_000_000
 ATTITUDE_SETTLE_S = 0.5
 HORIZ_POS_MAX_STD_M = 5.0
+
+# Layout of the Estimator's own float64 array (the filters keep theirs).
+GYRO, ACCEL, GYRO_FILT, GPS_ACCEL, GYRO_HZ, ORIGIN_SET, LAT0, LON0, ALT0, ACCEL_NED = (
+    0, 3, 6, 9, 12, 13, 14, 15, 16, 17,
+)  # fmt: skip
+EST_SIZE = 20
+HORIZ_POS_MAX_VAR_M2 = HORIZ_POS_MAX_STD_M**2
+# Health flags are a handful of bools: one shared NavHealth per combination, none built per
+# step, indexed by the flags as bits (attitude 1, horiz 2, vert 4, gps 8, mag 16).
+_HEALTH = tuple(NavHealth(*reversed(bits)) for bits in product((False, True), repeat=5))
+_ne_m_to_lla = njit(cache=True)(ne_m_to_lla)
+_A_Q, _A_BIAS, _A_INIT, _A_AGE = att_layout.Q, att_layout.BIAS, att_layout.INIT, att_layout.AGE
+_P, _V, _B, _P00 = pos_layout.P, pos_layout.V, pos_layout.B, pos_layout.P00
+
+
+@njit(cache=True)
+def estimator_outputs(att: np.ndarray, pf: np.ndarray, s: np.ndarray, time_us: float,
+                      imu_used: float, field_used: float) -> tuple:  # fmt: skip
+    """The numbers a NavState needs, as one float tuple: q (4), euler (3), ω (3), pos (3),
+    vel (3), kinematic accel NED (3), lat, lon, alt, N/E position variances, initialised, age,
+    the two flags passed through, cos(tilt) (as cos(geometry.tilt_rad(q))). Propagates the
+    N/E covariance to `time_us` (for the
+    health check)."""
+    n, e, d = pf[0:AXIS_SIZE], pf[AXIS_SIZE : 2 * AXIS_SIZE], pf[2 * AXIS_SIZE : 3 * AXIS_SIZE]
+    qw, qx, qy, qz = att[_A_Q], att[_A_Q + 1], att[_A_Q + 2], att[_A_Q + 3]
+    roll, pitch, yaw = gj.quat_to_euler(qw, qx, qy, qz)
+    if s[ORIGIN_SET] != 0.0:
+        pn, pe, vn, ve = n[_P], e[_P], n[_V], e[_V]
+        lat, lon = _ne_m_to_lla(pn, pe, s[LAT0], s[LON0])
+        alt = s[ALT0] - d[_P]
+    else:
+        pn = pe = vn = ve = 0.0
+        lat = lon = alt = np.nan
+    axis_propagate(n, time_us)
+    axis_propagate(e, time_us)
+    return (
+        qw, qx, qy, qz, roll, pitch, yaw, s[GYRO_FILT], s[GYRO_FILT + 1], s[GYRO_FILT + 2],
+        pn, pe, d[_P], vn, ve, d[_V], s[ACCEL_NED], s[ACCEL_NED + 1], s[ACCEL_NED + 2],
+        lat, lon, alt,
+        n[_P00], e[_P00], att[_A_INIT], att[_A_AGE], imu_used, field_used,
+        math.cos(math.acos(gj.clamp(1.0 - 2.0 * (qx * qx + qy * qy), -1.0, 1.0))),
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def estimator_step(att: np.ndarray, pf: np.ndarray, hist: np.ndarray, s: np.ndarray,
+                   time_us: float, has_imu: bool, gx: float, gy: float, gz: float, ax: float,
+                   ay: float, az: float, has_mag: bool, mx: float, my: float, mz: float,
+                   dt_s: float, baro_fuse: bool, baro_d_m: float, baro_var: float,
+                   baro_reset: bool) -> tuple:  # fmt: skip
+    """The 400 Hz estimator: IMU (rad/s, m/s² FRD) and compass into the attitude filter, gyro
+    low-pass, NED acceleration into the position filter's prediction, barometer height
+    (`baro_d_m`, NED down, variance m²) fused; returns `estimator_outputs` (before GPS)."""
+    imu_used = 0.0
+    if (
+        has_imu and math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gz)
+        and math.isfinite(ax) and math.isfinite(ay) and math.isfinite(az)
+    ):  # fmt: skip
+        s[GYRO], s[GYRO + 1], s[GYRO + 2] = gx, gy, gz
+        s[ACCEL], s[ACCEL + 1], s[ACCEL + 2] = ax, ay, az
+        imu_used = 1.0
+    field_used = 0.0
+    if has_mag and math.isfinite(mx) and math.isfinite(my) and math.isfinite(mz):
+        norm = math.sqrt(mx * mx + my * my + mz * mz)
+        if 0.05 < norm < 2.0:
+            field_used = 1.0
+    g0, g1, g2 = s[GYRO], s[GYRO + 1], s[GYRO + 2]
+    attitude_filter_step(att, g0, g1, g2, s[ACCEL], s[ACCEL + 1], s[ACCEL + 2],
+                         field_used != 0.0, mx, my, mz, dt_s, s[GPS_ACCEL],
+                         s[GPS_ACCEL + 1], s[GPS_ACCEL + 2])  # fmt: skip
+    o0, o1, o2 = g0 - att[_A_BIAS], g1 - att[_A_BIAS + 1], g2 - att[_A_BIAS + 2]
+    al = lowpass_alpha(s[GYRO_HZ], dt_s)
+    f0, f1, f2 = s[GYRO_FILT], s[GYRO_FILT + 1], s[GYRO_FILT + 2]
+    s[GYRO_FILT] = f0 + al * (o0 - f0)
+    s[GYRO_FILT + 1] = f1 + al * (o1 - f1)
+    s[GYRO_FILT + 2] = f2 + al * (o2 - f2)
+    qw, qx, qy, qz = att[_A_Q], att[_A_Q + 1], att[_A_Q + 2], att[_A_Q + 3]
+    fa0, fa1, fa2 = gj.quat_rotate(qw, qx, qy, qz, s[ACCEL], s[ACCEL + 1], s[ACCEL + 2])
+    a_d = fa2 + GRAVITY_M_S2
+    filter_predict(pf, hist, time_us, fa0, fa1, a_d, dt_s)
+    # kinematic acceleration, with the bias as it stood at the prediction
+    s[ACCEL_NED] = fa0 - pf[_B]
+    s[ACCEL_NED + 1] = fa1 - pf[AXIS_SIZE + _B]
+    s[ACCEL_NED + 2] = a_d - pf[2 * AXIS_SIZE + _B]
+    if baro_reset:
+        # first barometer reading: height reference, D axis restarts at 0
+        pos_layout.axis_reset(pf[2 * AXIS_SIZE : 3 * AXIS_SIZE], 0.0, 0.0, baro_var, 0.25,
+                              time_us)  # fmt: skip
+        pf[pos_layout.CORR : pos_layout.PF_SIZE] = 0.0
+    elif baro_fuse:
+        filter_fuse(pf, hist, 2, 0, baro_d_m, baro_var, time_us, False, 0.0)
+    return estimator_outputs(att, pf, s, time_us, imu_used, field_used)
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,7 +180,10 @@ class Estimator:
             config.ahrs_rp_p, config.ahrs_yaw_p, config.ahrs_gyro_bias_i, config.declination_rad
         )
         self.position = PositionFilter(config.accel_noise_m_s2, config.accel_bias_noise_m_s3)
-        self.origin: tuple[float, float, float] | None = None  # lat, lon, alt_amsl
+        self._s = np.zeros(EST_SIZE)
+        self._s[ACCEL + 2] = -GRAVITY_M_S2
+        self._s[GYRO_HZ] = config.gyro_filter_hz
+        self._origin: tuple[float, float, float] | None = None
         self._baro_ref_m: float | None = None
         self._last_imu_us = -(10**12)
         self._last_baro_us = -(10**12)
@@ -82,15 +191,16 @@ class Estimator:
         self._last_gps_good_us = -(10**12)
         self._last_gps_fused_us = -(10**12)
         self._last_truth_us = -(10**12)
-        self._gyro_filt: Vec3 = (0.0, 0.0, 0.0)
-        self._gyro: Vec3 = (0.0, 0.0, 0.0)
-        self._accel: Vec3 = (0.0, 0.0, -GRAVITY_M_S2)
         self._gps_vel_prev: tuple[int, Vec3] | None = None
         self._gps_accel: Vec3 = (0.0, 0.0, 0.0)
-        self._accel_ned: Vec3 = (0.0, 0.0, 0.0)
+        self._gps_accel_set = False  # _gps_accel is not all zero
+        # the kernels' state arrays (updated in place, never replaced)
+        self._att_a = self.attitude.a
+        self._pf_f, self._pf_hist = self.position.f, self.position.hist
         self.gps_fix_type = 0
         self.gps_satellites = 0
         self.baro_alt_m = _NAN
+        self.tilt_cos = 1.0  # cos of the angle between body down and world down
         self.state = self._empty_state(0)
 
     def configure(self, config: EstimatorConfig) -> None:
@@ -100,6 +210,20 @@ class Estimator:
         a.kp_rp, a.kp_yaw, a.ki = config.ahrs_rp_p, config.ahrs_yaw_p, config.ahrs_gyro_bias_i
         a.declination_rad = config.declination_rad
         self.position.set_noise(config.accel_noise_m_s2, config.accel_bias_noise_m_s3)
+        self._s[GYRO_HZ] = config.gyro_filter_hz
+
+    @property
+    def origin(self) -> tuple[float, float, float] | None:
+        """EKF origin (lat, lon deg, alt AMSL m): the first good GPS fix; None before."""
+        return self._origin
+
+    @origin.setter
+    def origin(self, origin: tuple[float, float, float] | None) -> None:
+        self._origin = origin
+        s = self._s
+        s[ORIGIN_SET] = 0.0 if origin is None else 1.0
+        if origin is not None:
+            s[LAT0], s[LON0], s[ALT0] = origin
 
     def shift_heading(self, delta_rad: float) -> None:
         """Rotate the attitude estimate about world down by `delta_rad` (declination changed:
@@ -120,64 +244,73 @@ class Estimator:
         t = frame.time_us
         if self.cfg.use_truth:
             self.state = self._from_truth(frame, dt_s)
+            self.tilt_cos = math.cos(tilt_rad(self.state.q_wxyz))
             return self.state
         imu = frame.imu
-        if imu is not None and _finite3(imu.gyro_frd_rad_s) and _finite3(imu.accel_frd_m_s2):
-            self._gyro = imu.gyro_frd_rad_s
-            self._accel = imu.accel_frd_m_s2
-            self._last_imu_us = t
-        cfg = self.cfg
-        field = None
+        try:
+            g0, g1, g2 = imu.gyro_frd_rad_s  # type: ignore[union-attr]
+            a0, a1, a2 = imu.accel_frd_m_s2  # type: ignore[union-attr]
+            g0, g1, g2 = float(g0), float(g1), float(g2)
+            a0, a1, a2 = float(a0), float(a1), float(a2)
+            has_imu = True
+        except (AttributeError, TypeError, ValueError):
+            has_imu = False
+            g0 = g1 = g2 = a0 = a1 = a2 = 0.0
         mag = frame.mag
-        if mag is not None and _finite3(mag.field_frd_gauss):
-            n = math.sqrt(sum(c * c for c in mag.field_frd_gauss))
-            if 0.05 < n < 2.0:
-                field = mag.field_frd_gauss
-                self._last_mag_us = t
+        has_mag = False
+        m0 = m1 = m2 = 0.0
+        if mag is not None:
+            try:
+                m0, m1, m2 = mag.field_frd_gauss
+                m0, m1, m2 = float(m0), float(m1), float(m2)
+                has_mag = True
+            except (AttributeError, TypeError, ValueError):
+                m0 = m1 = m2 = 0.0
         gps = frame.gps
         gps_good = gps is not None and self._gps_quality(gps)
         if gps_good:
             self._update_gps_accel(gps.time_us, gps.vel_ned_m_s)  # type: ignore[union-attr]
-        elif t - self._last_gps_good_us > GPS_TIMEOUT_US:
-            self._gps_accel = (0.0, 0.0, 0.0)
-        att = self.attitude
-        q = att.update(self._gyro, self._accel, field, dt_s, self._gps_accel)
-        bx, by, bz = att.gyro_bias_frd_rad_s
-        g = self._gyro
-        omega = (g[0] - bx, g[1] - by, g[2] - bz)
-        al = lowpass_alpha(cfg.gyro_filter_hz, dt_s)
-        gf = self._gyro_filt
-        self._gyro_filt = (
-            gf[0] + al * (omega[0] - gf[0]),
-            gf[1] + al * (omega[1] - gf[1]),
-            gf[2] + al * (omega[2] - gf[2]),
-        )
-        fa = quat_rotate(q, self._accel)
-        a_ned = (fa[0], fa[1], fa[2] + GRAVITY_M_S2)
-        pf = self.position
-        pf.predict(t, a_ned, dt_s)
-        n_ax, e_ax, d_ax = pf.axes
-        self._accel_ned = (a_ned[0] - n_ax.b, a_ned[1] - e_ax.b, a_ned[2] - d_ax.b)
-        # --- barometer -> height ---
+        elif self._gps_accel_set and t - self._last_gps_good_us > GPS_TIMEOUT_US:
+            self._set_gps_accel((0.0, 0.0, 0.0))
+        # --- barometer -> height (fused in the kernel, after the prediction) ---
         baro = frame.baro
+        baro_fuse = baro_reset = False
+        baro_d = 0.0
         if baro is not None and math.isfinite(baro.pressure_pa) and baro.pressure_pa > 1000.0:
             h = pressure_to_altitude_m(baro.pressure_pa)
             self.baro_alt_m = h
             if self._baro_ref_m is None:
                 self._baro_ref_m = h
-                d_ax.reset(0.0, 0.0, pos_var=cfg.baro_noise_m**2, vel_var=0.25, time_us=t)
-                pf.clear_history()
+                baro_reset = True
             else:
-                pf.fuse(2, 0, -(h - self._baro_ref_m), cfg.baro_noise_m**2, time_us=t)
+                baro_fuse = True
+                baro_d = -(h - self._baro_ref_m)
             self._last_baro_us = t
+        out = estimator_step(
+            self._att_a, self._pf_f, self._pf_hist, self._s, float(t), has_imu, g0, g1, g2, a0,
+            a1, a2, has_mag, m0, m1, m2, float(dt_s), baro_fuse, baro_d,
+            self.cfg.baro_noise_m**2, baro_reset,
+        )  # fmt: skip
+        if out[26]:
+            self._last_imu_us = t
+        if out[27]:
+            self._last_mag_us = t
         # --- GPS ---
         if gps is not None:
             self.gps_fix_type = gps.fix_type
             self.gps_satellites = gps.satellites
         if gps_good:
             self._fuse_gps(frame, gps)  # type: ignore[arg-type]
-        self.state = self._build_state(t, q, self._gyro_filt)
+            out = estimator_outputs(self.attitude.a, self.position.f, self._s, float(t),
+                                    out[26], out[27])  # fmt: skip
+        self.tilt_cos = out[28]
+        self.state = self._build_state(t, out)
         return self.state
+
+    def _set_gps_accel(self, accel_ned_m_s2: Vec3) -> None:
+        self._gps_accel = accel_ned_m_s2
+        self._gps_accel_set = accel_ned_m_s2 != (0.0, 0.0, 0.0)
+        self._s[GPS_ACCEL : GPS_ACCEL + 3] = accel_ned_m_s2
 
     def _gps_quality(self, gps) -> bool:
         cfg = self.cfg
@@ -202,10 +335,12 @@ class Estimator:
         raw = tuple((vel[i] - prev[1][i]) / dt for i in range(3))
         a = dt / (dt + 1.0 / (2.0 * math.pi * 2.0))
         ga = self._gps_accel
-        self._gps_accel = (
-            ga[0] + a * (raw[0] - ga[0]),
-            ga[1] + a * (raw[1] - ga[1]),
-            ga[2] + a * (raw[2] - ga[2]),
+        self._set_gps_accel(
+            (
+                ga[0] + a * (raw[0] - ga[0]),
+                ga[1] + a * (raw[1] - ga[1]),
+                ga[2] + a * (raw[2] - ga[2]),
+            )
         )
 
     def _fuse_gps(self, frame: SensorFrame, gps) -> None:
@@ -245,41 +380,32 @@ class Estimator:
                     measured_at_us=measured_at)  # fmt: skip
         self._last_gps_fused_us = t
 
-    def _build_state(self, t: int, q, omega: Vec3) -> NavState:
-        cfg = self.cfg
-        att = self.attitude
-        n_ax, e_ax, d_ax = self.position.axes
-        origin = self.origin
-        pos = (n_ax.p, e_ax.p, d_ax.p) if origin is not None else (0.0, 0.0, d_ax.p)
-        vel = (n_ax.v, e_ax.v, d_ax.v) if origin is not None else (0.0, 0.0, d_ax.v)
-        if origin is not None:
-            lat, lon = ne_m_to_lla(pos[0], pos[1], origin[0], origin[1])
-            alt = origin[2] - pos[2]
-        else:
-            lat = lon = alt = _NAN
+    def _build_state(self, t: int, out: tuple) -> NavState:
+        """NavState from the kernel's output tuple (see `estimator_outputs`) and the health."""
+        origin = self._origin
         imu_ok = t - self._last_imu_us <= SENSOR_TIMEOUT_US
-        gps_ok = t - self._last_gps_good_us <= GPS_TIMEOUT_US
-        n_ax.propagate_covariance(t)
-        e_ax.propagate_covariance(t)
         horiz_ok = (
-            origin is not None
+            imu_ok and origin is not None
             and t - self._last_gps_fused_us <= GPS_TIMEOUT_US
-            and max(n_ax.p00, e_ax.p00) < HORIZ_POS_MAX_STD_M**2
-        )
-        vert_ok = self._baro_ref_m is not None and (
-            t - self._last_baro_us <= SENSOR_TIMEOUT_US or horiz_ok
-        )
-        health = NavHealth(
-            attitude_ok=att.initialised and att.age_s >= ATTITUDE_SETTLE_S and imu_ok,
-            horiz_pos_ok=bool(horiz_ok) and imu_ok,
-            vert_ok=vert_ok and imu_ok,
-            gps_ok=gps_ok,
-            mag_ok=t - self._last_mag_us <= SENSOR_TIMEOUT_US,
-        )
-        del cfg
-        return NavState(
-            t, q, quat_to_euler(q), omega, pos, vel, self._accel_ned, lat, lon, alt,
-            origin is not None, health,
+            and out[22] < HORIZ_POS_MAX_VAR_M2 and out[23] < HORIZ_POS_MAX_VAR_M2
+        )  # fmt: skip
+        bits = 0
+        if imu_ok:
+            if out[24] and out[25] >= ATTITUDE_SETTLE_S:
+                bits = 1
+            if horiz_ok:
+                bits |= 2
+            if self._baro_ref_m is not None and (
+                horiz_ok or t - self._last_baro_us <= SENSOR_TIMEOUT_US
+            ):
+                bits |= 4
+        if t - self._last_gps_good_us <= GPS_TIMEOUT_US:
+            bits |= 8
+        if t - self._last_mag_us <= SENSOR_TIMEOUT_US:
+            bits |= 16
+        return make_nav_state(
+            t, out[0:4], out[4:7], out[7:10], out[10:13], out[13:16], out[16:19], out[19],
+            out[20], out[21], origin is not None, _HEALTH[bits],
         )  # fmt: skip
 
     # ------------------------------------------------------------------------------------------

@@ -55,6 +55,11 @@ class MissionState(IntEnum):
     COMPLETE = 5
 
 
+# members as module constants: an Enum attribute lookup costs ~0.2 µs on the 400 Hz path
+_COMPLETE, _PAUSED, _ACTIVE = MissionState.COMPLETE, MissionState.PAUSED, MissionState.ACTIVE
+_LOITER_TURNS = Cmd.NAV_LOITER_TURNS
+
+
 class AutoMode(FlightMode):
     """Mission execution."""
 
@@ -413,12 +418,12 @@ class AutoMode(FlightMode):
         cfg = ctx.cfg
         if not ctx.armed:
             return self.ground_idle()
-        waiting = self.state is MissionState.COMPLETE or not ctx.auto_armed
+        waiting = self.state is _COMPLETE or not ctx.auto_armed
         if ctx.landed and self._phase not in ("takeoff", "land", "rtl") and waiting:
             return self.ground_idle()
         if ctx.landed and self._phase == "takeoff" and not (ctx.auto_armed or cfg.auto_options & 2):
             return self.ground_idle()
-        if self.state is not MissionState.PAUSED:
+        if self.state is not _PAUSED:
             self._run_do_commands(dt_s)
         if self._phase == "rtl" and self._rtl is not None:
             out = self._rtl.run(dt_s)
@@ -432,7 +437,7 @@ class AutoMode(FlightMode):
             out = run_landing(self, dt_s, hold_position=ctx.nav.health.horiz_pos_ok)
             if ctx.landed:
                 self._nav_done()
-                if self.state is MissionState.COMPLETE:
+                if self.state is _COMPLETE:
                     self._phase = "landed"
             return out
         if self._phase == "landed":
@@ -459,7 +464,7 @@ class AutoMode(FlightMode):
         else:
             yaw = self.advance_yaw(0.0, dt_s)
         thr = ctx.run_altitude(dt_s)
-        if self.state is MissionState.ACTIVE:
+        if self.state is _ACTIVE:
             self._verify_nav(dt_s)
         return Setpoints(roll, pitch, yaw, 0.0, thr, spool_up=True)
 
@@ -484,7 +489,7 @@ class AutoMode(FlightMode):
                 self._reached = True
             if self._reached:
                 self._timer_s += dt_s
-                hold = item.p1 if item.command != Cmd.NAV_LOITER_TURNS else 0.0
+                hold = item.p1 if item.command != _LOITER_TURNS else 0.0
                 if self._timer_s >= hold:
                     self._nav_done()
         elif phase == "delay":

@@ -46,6 +46,12 @@ class GuidedSubmode(IntEnum):
     ACCEL = 6
 
 
+# members as module constants: an Enum attribute lookup costs ~0.2 µs on the 400 Hz path
+_IDLE, _TAKEOFF, _POSITION = GuidedSubmode.IDLE, GuidedSubmode.TAKEOFF, GuidedSubmode.POSITION
+_VELOCITY, _ATTITUDE = GuidedSubmode.VELOCITY, GuidedSubmode.ATTITUDE
+_POSVEL, _ACCEL = GuidedSubmode.POSVEL, GuidedSubmode.ACCEL
+
+
 class GuidedMode(FlightMode):
     """Autopilot-controlled flight to targets set by commands."""
 
@@ -341,21 +347,19 @@ class GuidedMode(FlightMode):
         ctx = self.ctx
         cfg = ctx.cfg
         sub = self.submode
-        climbing_attitude = sub is GuidedSubmode.ATTITUDE and (
+        climbing_attitude = sub is _ATTITUDE and (
             self._target_climb is None or self._target_climb > 0.0
         )
-        if not ctx.armed or (
-            ctx.landed and sub is not GuidedSubmode.TAKEOFF and not climbing_attitude
-        ):
-            if sub is not GuidedSubmode.ATTITUDE:
-                self.submode = GuidedSubmode.IDLE
+        if not ctx.armed or (ctx.landed and sub is not _TAKEOFF and not climbing_attitude):
+            if sub is not _ATTITUDE:
+                self.submode = _IDLE
             return self.ground_idle()
         if not self._holding and self._timed_out():
             self._brake_and_hold()
             sub = self.submode
-        if sub is GuidedSubmode.ATTITUDE:
+        if sub is _ATTITUDE:
             return self._run_attitude(dt_s)
-        if sub is GuidedSubmode.ACCEL:
+        if sub is _ACCEL:
             a = self._target_accel
             v = self._target_vel
             v = (v[0] + a[0] * dt_s, v[1] + a[1] * dt_s, v[2] + a[2] * dt_s)
@@ -363,11 +367,11 @@ class GuidedMode(FlightMode):
             if sp > self.speed_xy_m_s:
                 v = (v[0] * self.speed_xy_m_s / sp, v[1] * self.speed_xy_m_s / sp, v[2])
             self._target_vel = v
-        if sub in (GuidedSubmode.VELOCITY, GuidedSubmode.ACCEL):
+        if sub is _VELOCITY or sub is _ACCEL:
             v = self._target_vel
             ctx.pos_ctl.set_vel_target((v[0], v[1]), dt_s, cfg.wp_accel_m_s2)
             ctx.alt_ctl.set_climb_rate(-v[2], dt_s)
-        elif sub is GuidedSubmode.POSVEL:
+        elif sub is _POSVEL:
             p, v, a = self._target_pos, self._target_vel, self._target_accel
             p = (p[0] + v[0] * dt_s, p[1] + v[1] * dt_s, p[2] + v[2] * dt_s)
             self._target_pos = p
@@ -383,14 +387,14 @@ class GuidedMode(FlightMode):
                                                 ctx.alt_ctl.pos_sp_d_m))  # fmt: skip
                 pos, vel = track.advance(dt_s, hold=lag > 10.0)
                 ctx.follow_track(pos, vel, track.accel_ned_m_s2)
-                if track.done and sub is GuidedSubmode.TAKEOFF:
-                    self.submode = GuidedSubmode.POSITION
+                if track.done and sub is _TAKEOFF:
+                    self.submode = _POSITION
             else:
                 tp = self._target_pos
                 ctx.pos_ctl.set_pos_target((tp[0], tp[1]))
                 ctx.alt_ctl.set_pos_target(tp[2])
         roll, pitch = ctx.run_position(dt_s)
-        if ctx.landed and sub is GuidedSubmode.TAKEOFF:
+        if ctx.landed and sub is _TAKEOFF:
             roll = pitch = 0.0  # no lean before lift-off
         yaw, yaw_rate = self._yaw(dt_s)
         thr = ctx.run_altitude(dt_s)

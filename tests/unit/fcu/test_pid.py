@@ -76,3 +76,20 @@ def test_reset_clears_integrator_and_history():
     assert pid.update(0.0, 0.0, 0.01) == 0.0
     s = pid.status()
     assert (s.p, s.i, s.d) == (0.0, 0.0, 0.0)
+
+
+def test_changing_a_filter_cutoff_takes_effect_at_the_next_update():
+    pid = Pid(0.0, 0.0, 1.0, filt_d_hz=10.0)
+    pid.update(0.0, 0.0, 0.0025)
+    pid.update(0.0, 0.0, 0.0025)  # blend factors cached for this dt
+    pid.filt_d_hz = 0.0  # filter off: the raw derivative passes
+    assert pid.update(0.0, 0.01, 0.0025) == pytest.approx(-4.0)
+
+
+def test_lowering_imax_reclamps_the_integrator():
+    pid = Pid(0.0, 10.0, 0.0, imax=1.0)
+    for _ in range(100):
+        pid.update(1.0, 0.0, 0.01)
+    assert pid.integrator == pytest.approx(1.0)
+    pid.set_gains(0.0, 10.0, 0.0, imax=0.25)
+    assert pid.integrator == pytest.approx(0.25)

@@ -1,10 +1,16 @@
 """FlightRecorder: the one MCAP writer of a quadsitl run, cheap enough for the packet path.
 
-The public calls (`mavlink`, `truth`, ...) only validate and append a small tuple to a
-queue (well under a microsecond for `mavlink`; structured values are snapshotted to JSON
-bytes by orjson, a few microseconds). A `RecordingSink` does the real work (MCAP records,
-pymavlink decoding to JSON, Foxglove conversion, zstd) and closes a chunk at least once per
-`flush_interval_s` of wall time, so a SIGKILL loses at most about that much.
+The public calls (`mavlink`, `truth`, ...) only validate and queue. `mavlink`, called for
+every frame on every link (tens of thousands per wall second at 25x real time), does no
+per-frame tuple, dict or JSON work: it queues the frame as one bytes record, a 12-byte header
+(`FRAME_HEADER`: sim time, channel number, length) followed by the exact wire bytes; the
+channel (link, direction, peer) is announced once by an `OP_CHANNEL` operation. At shipping
+time consecutive records are joined into one `OP_FRAMES` buffer, so a batch of frames costs one
+pickled bytes object (about 1 µs per frame in the caller all told: see
+tests/bench/bench_recording.py). Structured values are snapshotted to JSON bytes by orjson (a
+few microseconds). A `RecordingSink` does the real work (MCAP records, pymavlink decoding to
+JSON, Foxglove conversion, zstd) and closes a chunk at least once per `flush_interval_s` of
+wall time, so a SIGKILL loses at most about that much.
 
 Two backends:
 - ``"process"`` (default): the sink runs in a child Python process fed through a pipe, so the
@@ -36,6 +42,7 @@ import collections
 import contextlib
 import errno
 import fcntl
+import itertools
 import math
 import os
 import pickle
@@ -54,13 +61,17 @@ import orjson
 
 from logs.sink import (
     DECODE_SHED_BYTES,
+    FRAME_HEADER,
+    MAX_FRAME_CHANNELS,
+    OP_CHANNEL,
     OP_CONTROLLER,
+    OP_CONTROLLERS,
     OP_EVENT,
     OP_FLUSH,
+    OP_FRAMES,
     OP_GESTURE,
     OP_HOME,
     OP_IMAGE,
-    OP_MAVLINK,
     OP_SHED,
     OP_STATUSTEXT,
     OP_TRUTH,
@@ -74,9 +85,25 @@ _PIPE_BYTES = 1 << 20  # asked of the kernel for the worker pipe (Linux F_SETPIP
 _F_SETPIPE_SZ = 1031
 BACKLOG_LIMIT_BYTES = 16 << 20  # unsent bytes beyond which truth/controller/... are dropped
 #: Operations the recording process may drop when the worker is far behind, by name.
-SHEDDABLE = {OP_TRUTH: "truth", OP_CONTROLLER: "controller", OP_GESTURE: "gesture",
-             OP_IMAGE: "image"}  # fmt: skip
+SHEDDABLE = {OP_TRUTH: "truth", OP_CONTROLLER: "controller", OP_CONTROLLERS: "controller",
+             OP_GESTURE: "gesture", OP_IMAGE: "image"}  # fmt: skip
 _JSON_OPTS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
+_pack_header = FRAME_HEADER.pack
+_monotonic = time.monotonic
+_MAX_FRAME_BYTES = (1 << 16) - 1  # the header's length field (MAVLink frames are <= 280 B)
+
+
+def batch_frames(queued: list) -> list[tuple]:
+    """Queue items -> operations: each run of consecutive frame records (bytes, see
+    `FRAME_HEADER`) becomes one ``(OP_FRAMES, joined bytes)``; operation tuples pass through.
+    Order is kept, so the file interleaves frames and other records as they were recorded."""
+    ops: list[tuple] = []
+    for is_frame, run in itertools.groupby(queued, bytes.__instancecheck__):
+        if is_frame:
+            ops.append((OP_FRAMES, b"".join(run)))
+        else:
+            ops.extend(run)
+    return ops
 
 
 def shed_batch(batch: list[tuple], shed: dict[str, int]) -> list[tuple]:
@@ -88,8 +115,8 @@ def shed_batch(batch: list[tuple], shed: dict[str, int]) -> list[tuple]:
         kind = SHEDDABLE.get(op[0])
         if kind is None:
             kept.append(op)
-        else:
-            shed[kind] = shed.get(kind, 0) + 1
+        else:  # counted in records: an OP_CONTROLLERS holds op[2] of them
+            shed[kind] = shed.get(kind, 0) + (op[2] if op[0] == OP_CONTROLLERS else 1)
     return kept
 
 
@@ -121,7 +148,9 @@ def _mapping(values: Any, what: str) -> bytes:
     """Snapshot a mapping (or dataclass) to compact JSON bytes, now: later changes to `values`
     are not recorded. orjson does it in C (numpy arrays, dataclasses, tuples included); values
     it does not take (bytes, non-contiguous arrays, ...) go through `_plain` first."""
-    if not (isinstance(values, Mapping) or hasattr(values, "__dataclass_fields__")):
+    if type(values) is not dict and not (
+        isinstance(values, Mapping) or hasattr(values, "__dataclass_fields__")
+    ):
         raise TypeError(f"{what} must be a mapping, got {type(values).__name__}")
     try:
         return orjson.dumps(values, option=_JSON_OPTS)
@@ -139,6 +168,25 @@ def _check_time(time_us: Any) -> int:
     if t < 0 or t != time_us:
         raise ValueError(f"time_us must be a non-negative integer, got {time_us!r}")
     return t
+
+
+def _frame_bytes(raw: Any) -> bytes:
+    if not isinstance(raw, bytearray | memoryview):
+        raise TypeError(f"raw must be bytes, got {type(raw).__name__}")
+    return bytes(raw)
+
+
+def _checked_header(time_us: Any, cid: int, raw: bytes) -> bytes:
+    """The frame header when the fast pack refused: a clear error, or the header of an
+    integral non-int time (``3.0``, numpy integers)."""
+    t = _check_time(time_us)
+    if len(raw) > _MAX_FRAME_BYTES:
+        raise ValueError(f"raw must be one MAVLink frame (<= {_MAX_FRAME_BYTES} bytes), "
+                         f"got {len(raw)} bytes")  # fmt: skip
+    try:
+        return _pack_header(t, cid, len(raw))
+    except struct.error:
+        raise ValueError(f"time_us {t} is beyond the recorder's 64-bit range") from None
 
 
 class FlightRecorder:
@@ -181,9 +229,13 @@ class FlightRecorder:
         self.flush_interval_s = float(flush_interval_s)
         self.backend = backend
         self._ship_interval_s = min(float(ship_interval_s), self.flush_interval_s / 2)
-        self._queue: collections.deque[tuple] = collections.deque()
-        self._known_links: set[tuple[str, str]] = set()
+        # Frame records (bytes) and operation tuples, in call order. A list: appends are atomic
+        # from any thread and the one drainer (lock held) takes a prefix with two C calls.
+        self._queue: list[bytes | tuple] = []
+        self._channels: dict[tuple[str, str, str], int] = {}  # (link, direction, peer) -> number
+        self._topic_names: dict[str, str] = {}  # controller names already checked
         self._lock = threading.Lock()  # serialises sink / pipe access
+        self._channel_lock = threading.Lock()  # numbering of new frame channels only
         self._closed = False
         self._error: BaseException | None = None
         self._stats: dict[str, Any] = {
@@ -199,7 +251,8 @@ class FlightRecorder:
         self._backlog_limit_bytes = backlog_limit_bytes
         self._shed: dict[str, int] = {}  # ops dropped here (SHEDDABLE kinds), cumulative
         self._shed_sent = 0  # sum of _shed last told to the worker
-        self._next_ship = 0.0  # monotonic time the caller ships inline next (process backend)
+        # monotonic time the caller ships inline next (never for the thread backend)
+        self._next_ship = math.inf if backend == "thread" else 0.0
         self._last_ship = time.monotonic()
         config = {
             "path": os.fspath(self.path),
@@ -247,33 +300,51 @@ class FlightRecorder:
         address ("127.0.0.1:14550"). Goes to /mavlink/<link>/<direction> and, decoded by
         pymavlink, to /mavlink/decoded/<MSG_NAME>.
         """
-        if type(time_us) is not int or time_us < 0:
-            time_us = _check_time(time_us)
-        if (link, direction) not in self._known_links:
-            self._check_link(link, direction)
+        # Per frame: one dict lookup, one header pack, one concatenation, one list append and
+        # a clock read (bench_recording: ~1 µs per frame in the caller, shipping included).
+        cid = self._channels.get((link, direction, peer))
+        if cid is None:
+            cid = self._add_channel(link, direction, peer)
         if type(raw) is not bytes:
-            if not isinstance(raw, bytearray | memoryview):
-                raise TypeError(f"raw must be bytes, got {type(raw).__name__}")
-            raw = bytes(raw)
+            raw = _frame_bytes(raw)
         if self._closed:
             raise RecorderError("recorder is closed")
-        self._queue.append((OP_MAVLINK, time_us, link, direction, peer, raw))
-        if self._proc is not None and time.monotonic() >= self._next_ship:
+        try:
+            header = _pack_header(time_us, cid, len(raw))
+        except struct.error:
+            header = _checked_header(time_us, cid, raw)
+        self._queue.append(header + raw)
+        if _monotonic() >= self._next_ship:
             self._ship_inline()
 
-    def _check_link(self, link: str, direction: str) -> None:
+    def _add_channel(self, link: str, direction: str, peer: str) -> int:
+        """Number a new (link, direction, peer) and queue its `OP_CHANNEL` announcement."""
         if direction not in _DIRECTIONS:
             raise ValueError(f"direction must be 'rx' or 'tx', got {direction!r}")
         if not isinstance(link, str) or not link or "/" in link or link != link.strip():
             raise ValueError(f"link must be a non-empty name without '/' or spaces, got {link!r}")
-        self._known_links.add((link, direction))
+        if not isinstance(peer, str):
+            raise TypeError(f"peer must be a str address, got {type(peer).__name__}")
+        if self._closed:
+            raise RecorderError("recorder is closed")
+        # Two threads meeting the same new peer must not number it twice. A lock of its own:
+        # `_lock` may be held by a flush waiting for the worker, and frames never wait.
+        with self._channel_lock:
+            cid = self._channels.get((link, direction, peer))
+            if cid is None:
+                cid = len(self._channels)
+                if cid >= MAX_FRAME_CHANNELS:
+                    raise RecorderError(f"more than {MAX_FRAME_CHANNELS} MAVLink channels")
+                self._queue.append((OP_CHANNEL, cid, link, direction, peer))
+                self._channels[(link, direction, peer)] = cid
+        return cid
 
     # -- other channels -----------------------------------------------------------------
     def _put(self, op: tuple) -> None:
         if self._closed:
             raise RecorderError("recorder is closed")
         self._queue.append(op)
-        if self._proc is not None and time.monotonic() >= self._next_ship:
+        if _monotonic() >= self._next_ship:
             self._ship_inline()
 
     def set_home(self, lat_deg: float, lon_deg: float, alt_m: float) -> None:
@@ -291,11 +362,38 @@ class FlightRecorder:
 
     def controller(self, time_us: int, name: str, values: Mapping[str, Any]) -> None:
         """Controller internals (setpoints, PID terms) -> /fcu/<name>."""
-        if not isinstance(name, str) or not name.strip("/") or any(c.isspace() for c in name):
-            raise ValueError(f"controller name must be a non-empty topic name, got {name!r}")
         self._put(
-            (OP_CONTROLLER, _check_time(time_us), name.strip("/"), _mapping(values, "values"))
-        )
+            (OP_CONTROLLER, _check_time(time_us), self._topic_name(name),
+             _mapping(values, "values"))
+        )  # fmt: skip
+
+    def controllers(self, time_us: int, topics: Mapping[str, Any]) -> None:
+        """Several controllers' internals of one instant -> /fcu/<name> each, as `controller`
+        per item, in one snapshot: one JSON encoding and one queued record for all of them
+        (the fcu's 50 Hz internals: ~8 topics), split into topics by the sink."""
+        if type(topics) is not dict:
+            if not isinstance(topics, Mapping):
+                raise TypeError(f"topics must be a mapping, got {type(topics).__name__}")
+            topics = dict(topics)
+        clean = {}
+        for name, values in topics.items():
+            if type(values) is not dict and not (
+                isinstance(values, Mapping) or hasattr(values, "__dataclass_fields__")
+            ):
+                raise TypeError(f"values of {name!r} must be a mapping, got "
+                                f"{type(values).__name__}")  # fmt: skip
+            clean[self._topic_name(name)] = values
+        blob = _mapping(clean, "topics")
+        self._put((OP_CONTROLLERS, _check_time(time_us), len(clean), blob))
+
+    def _topic_name(self, name: Any) -> str:
+        """A controller topic name, checked once per name."""
+        clean = self._topic_names.get(name) if type(name) is str else None
+        if clean is None:
+            if not isinstance(name, str) or not name.strip("/") or any(c.isspace() for c in name):
+                raise ValueError(f"controller name must be a non-empty topic name, got {name!r}")
+            clean = self._topic_names[name] = name.strip("/")
+        return clean
 
     def event(self, time_us: int, kind: str, values: Mapping[str, Any] | None = None) -> None:
         """A discrete event (kind "mode", "arm", "disarm", "failsafe", ...) -> /events."""
@@ -327,10 +425,14 @@ class FlightRecorder:
 
     # -- shipping -----------------------------------------------------------------------
     def _drain(self) -> list[tuple]:
+        """Take what is queued (lock held), frame records joined into `OP_FRAMES` buffers."""
         q = self._queue
         n = len(q)
-        popleft = q.popleft
-        return [popleft() for _ in range(n)]
+        if n == 0:
+            return []
+        taken = q[:n]
+        del q[:n]  # appends made meanwhile (other threads) stay queued, in order
+        return batch_frames(taken)
 
     def _ship(self, *, force_flush: bool) -> None:
         """Hand everything queued to the sink; flush if due (or forced). Caller holds lock."""

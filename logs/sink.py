@@ -5,18 +5,24 @@
 separate worker process (see `logs.recorder`). No threads, no clock: callers decide when to
 flush. Times in operations are sim time in microseconds; MCAP log_time is
 ``start_epoch_us * 1000 + time_us * 1000`` nanoseconds.
+
+MAVLink frames arrive in batches (`OP_FRAMES`: packed `FRAME_HEADER` records on channels named
+by `OP_CHANNEL`), and every message goes into the open chunk through `MessageAppender`, so the
+per-message cost here is pymavlink decoding and JSON, not record bookkeeping.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import struct
 from collections import defaultdict
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
 import orjson
+from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 
 from logs import foxglove_schemas as fox
@@ -35,6 +41,14 @@ OP_HOME = 7  # (OP, lat_deg, lon_deg, alt_m)
 OP_FLUSH = 8  # (OP,)  worker protocol only
 OP_STATS = 9  # (OP,)  worker protocol only
 OP_SHED = 10  # (OP, {kind: count})  what the recording process shed (cumulative totals)
+OP_CHANNEL = 11  # (OP, number, link, direction, peer)  names a frame channel for OP_FRAMES
+OP_FRAMES = 12  # (OP, records)  MAVLink frames, each a FRAME_HEADER then the raw bytes
+OP_CONTROLLERS = 13  # (OP, time_us, n_topics, values)  {name: values} of one instant, JSON
+
+#: Header of one frame record in an OP_FRAMES buffer: sim time (us), channel number (from an
+#: earlier OP_CHANNEL), frame length; the exact wire bytes of the frame follow.
+FRAME_HEADER = struct.Struct("<QHH")
+MAX_FRAME_CHANNELS = 1 << 16
 
 #: Worker input backlog (bytes) beyond which it writes MAVLink raw only (see recorder_worker).
 DECODE_SHED_BYTES = 1 << 20
@@ -97,11 +111,85 @@ def _finalize_chunk(writer: Writer) -> None:
         writer._Writer__finalize_chunk()  # type: ignore[attr-defined]
 
 
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # MCAP Message record: opcode, length, fields
+_OPCODE_MESSAGE = 0x05
+_MESSAGE_FIELDS_BYTES = 22  # channel id u16, sequence u32, log time u64, publish time u64
+
+
+class MessageAppender:
+    """`Writer.add_message` for the recorder's rate (tens of thousands of messages a second):
+    the same Message record, chunk index entry and statistics, with one struct pack instead of
+    mcap's per-field writes and record objects (~4x cheaper per message, bench_recording).
+
+    It works on the writer's chunk builder and statistics, which mcap keeps private; when they
+    are not as expected (another mcap release) it is `None`-safe: `append` is then the writer's
+    own `add_message`. tests/unit/logs/test_frame_batching.py checks that both write the same
+    bytes."""
+
+    def __init__(self, writer: Writer, *, fast: bool = True) -> None:
+        self._writer = writer
+        self.fast = False
+        if fast:
+            try:
+                self._stats = writer._Writer__statistics  # type: ignore[attr-defined]
+                self._chunk = writer._Writer__chunk_builder  # type: ignore[attr-defined]
+                self._chunk_size = int(writer._Writer__chunk_size)  # type: ignore[attr-defined]
+                self._finalize = writer._Writer__maybe_finalize_chunk  # type: ignore[attr-defined]
+                chunk = self._chunk
+                self.fast = all(
+                    hasattr(chunk, name)
+                    for name in ("message_indices", "num_messages", "message_start_time",
+                                 "message_end_time", "record_writer")
+                ) and hasattr(chunk.record_writer, "_buffer") and all(
+                    hasattr(self._stats, name)
+                    for name in ("message_count", "message_start_time", "message_end_time",
+                                 "channel_message_counts")
+                )  # fmt: skip
+            except AttributeError:
+                self.fast = False
+        if not self.fast:
+            self.append = self._slow  # type: ignore[method-assign]
+
+    def _slow(self, cid: int, log_ns: int, data: bytes) -> None:
+        self._writer.add_message(cid, log_ns, data, log_ns)
+
+    def append(self, cid: int, log_ns: int, data: bytes) -> None:
+        """One message on channel `cid`, log and publish time `log_ns`, sequence 0."""
+        st = self._stats
+        if st.message_count == 0 or log_ns < st.message_start_time:
+            st.message_start_time = log_ns
+        if log_ns > st.message_end_time:
+            st.message_end_time = log_ns
+        st.channel_message_counts[cid] += 1
+        st.message_count += 1
+        chunk = self._chunk
+        if chunk.num_messages == 0 or log_ns < chunk.message_start_time:
+            chunk.message_start_time = log_ns
+        if log_ns > chunk.message_end_time:
+            chunk.message_end_time = log_ns
+        buf = chunk.record_writer._buffer
+        index = chunk.message_indices.get(cid)
+        if not index:
+            index = chunk.message_indices[cid] = MessageIndex(channel_id=cid, records=[])
+        index.records.append((log_ns, buf.tell()))
+        chunk.num_messages += 1
+        buf.write(_MESSAGE_HEAD.pack(_OPCODE_MESSAGE, _MESSAGE_FIELDS_BYTES + len(data), cid, 0,
+                                     log_ns, log_ns))  # fmt: skip
+        buf.write(data)
+        if buf.tell() > self._chunk_size:
+            self._finalize()
+
+
 class RecordingSink:
     """Writes one MCAP file from operation batches. Single-threaded; call `close()` once."""
 
     def __init__(
-        self, path: Path | str, *, start_epoch_us: int, metadata: Mapping[str, str] | None = None
+        self,
+        path: Path | str,
+        *,
+        start_epoch_us: int,
+        metadata: Mapping[str, str] | None = None,
+        fast_messages: bool = True,
     ) -> None:
         self.path = Path(path)
         self.start_epoch_ns = int(start_epoch_us) * 1000
@@ -115,8 +203,10 @@ class RecordingSink:
         meta.update({str(k): str(v) for k, v in (metadata or {}).items()})
         self._writer.add_metadata("quadsitl", meta)
         self._decoder = FrameDecoder()
+        self._append = MessageAppender(self._writer, fast=fast_messages).append
         self._schemas: dict[str, int] = {}
         self._raw_channels: dict[tuple[str, str, str], int] = {}
+        self._frame_channels: dict[int, tuple[str, str, str]] = {}  # OP_CHANNEL numbers
         self._json_channels: dict[str, int] = {}
         self._home: tuple[float, float, float] | None = None
         self.counts: dict[str, int] = defaultdict(int)
@@ -157,14 +247,14 @@ class RecordingSink:
         return cid
 
     def _write(self, cid: int, topic: str, log_ns: int, data: bytes) -> None:
-        self._writer.add_message(cid, log_ns, data, log_ns)
+        self._append(cid, log_ns, data)
         self.counts[topic] += 1
 
     def _write_json(
         self, topic: str, schema_name: str, schema: dict[str, Any] | None, log_ns: int, value: Any
     ) -> None:
         cid = self._json_channel(topic, schema_name, schema)
-        self._writer.add_message(cid, log_ns, dumps(value), log_ns)
+        self._append(cid, log_ns, dumps(value))
         self.counts[topic] += 1
 
     # -- operations ---------------------------------------------------------------------
@@ -178,14 +268,49 @@ class RecordingSink:
         """
         for op in ops:
             try:
-                if not decode and op[0] == OP_MAVLINK:
+                if op[0] == OP_FRAMES:
+                    self._frames(op[1], decode)
+                elif not decode and op[0] == OP_MAVLINK:
                     self._mavlink_raw(*op[1:])
                     self.shed_decoded += 1
                 else:
                     self._apply_one(op)
             except Exception as exc:
-                self.op_errors += 1
-                self.last_op_error = f"{type(exc).__name__}: {exc}"
+                self._op_failed(exc)
+
+    def _op_failed(self, exc: Exception) -> None:
+        self.op_errors += 1
+        self.last_op_error = f"{type(exc).__name__}: {exc}"
+
+    def _frames(self, records: bytes, decode: bool) -> None:
+        """Write an OP_FRAMES buffer: every record raw, and decoded unless shedding. A record
+        on an unannounced channel is counted as an op error and skipped; a truncated tail
+        (which the recorder never produces) ends the buffer as one op error."""
+        unpack = FRAME_HEADER.unpack_from
+        head = FRAME_HEADER.size
+        channels = self._frame_channels
+        end = len(records)
+        at = 0
+        while at < end:
+            if end - at < head:
+                raise ValueError(f"truncated frame record at byte {at} of {end}")
+            time_us, cid, n = unpack(records, at)
+            at += head
+            raw = records[at : at + n]
+            at += n
+            if len(raw) != n:
+                raise ValueError(f"truncated frame ({len(raw)} of {n} bytes) at the buffer end")
+            channel = channels.get(cid)
+            try:
+                if channel is None:
+                    raise ValueError(f"frame on channel {cid}, which no OP_CHANNEL named")
+                if decode:
+                    self._mavlink(time_us, *channel, raw)
+                else:
+                    self._mavlink_raw(time_us, *channel, raw)
+                    self.shed_decoded += 1
+            except Exception as exc:
+                self._op_failed(exc)
 
     def _json_value(
         self, topic: str, schema_name: str, log_ns: int, values: Mapping[str, Any] | bytes
@@ -199,7 +324,7 @@ class RecordingSink:
                 raise TypeError(f"{topic}: values must be a JSON object")
             cid = self._json_channel(topic, schema_name, _infer_schema(schema_name, sample))
         data = values if isinstance(values, bytes) else dumps(values)
-        self._writer.add_message(cid, log_ns, data, log_ns)
+        self._append(cid, log_ns, data)
         self.counts[topic] += 1
 
     def _apply_one(self, op: tuple) -> None:
@@ -211,6 +336,18 @@ class RecordingSink:
         elif code == OP_CONTROLLER:
             name = op[2]
             self._json_value(f"/fcu/{name}", f"quadsitl.fcu.{name}", self._log_ns(op[1]), op[3])
+        elif code == OP_CHANNEL:
+            self._frame_channels[int(op[1])] = (str(op[2]), str(op[3]), str(op[4]))
+        elif code == OP_CONTROLLERS:
+            log_ns = self._log_ns(op[1])
+            topics = orjson.loads(op[3])
+            if not isinstance(topics, dict):
+                raise TypeError("controllers: values must be a JSON object of topics")
+            for name, values in topics.items():
+                try:
+                    self._json_value(f"/fcu/{name}", f"quadsitl.fcu.{name}", log_ns, values)
+                except Exception as exc:  # one bad topic never loses the others
+                    self._op_failed(exc)
         elif code == OP_SHED:
             self.shed_upstream = {str(k): int(v) for k, v in op[1].items()}
         elif code == OP_EVENT:

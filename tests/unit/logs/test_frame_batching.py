@@ -1,0 +1,235 @@
+"""The recorder's cheap caller side: frames queued as packed records and shipped in batches
+(`OP_CHANNEL` + `OP_FRAMES`), internals as one snapshot (`controllers`), and the fcu's
+`RecordingTap` on top. Nothing may be lost, reordered or decoded differently by it."""
+
+from __future__ import annotations
+
+import threading
+
+import pytest
+from mcap.reader import make_reader
+
+from fcu.app import RecordingTap
+from fcu.core.autopilot import Autopilot
+from fcu.core.params import ParameterStore
+from fcu.core.sensors import ImuSample, SensorFrame, TruthSample
+from fcu.link.hil import TRUTH_GROUPS, decode_truth_array
+from logs.live import RecorderTee
+from logs.reader import open_recording
+from logs.recorder import FlightRecorder, batch_frames, shed_batch
+from logs.sink import (
+    FRAME_HEADER,
+    OP_CHANNEL,
+    OP_CONTROLLERS,
+    OP_FRAMES,
+    OP_TRUTH,
+    RecordingSink,
+)
+
+from .conftest import START_EPOCH_US, vehicle_frames
+
+N_TRUTH = sum(n for _name, n in TRUTH_GROUPS)
+
+
+def _record(t_us: int, cid: int, raw: bytes) -> bytes:
+    return FRAME_HEADER.pack(t_us, cid, len(raw)) + raw
+
+
+def test_batch_frames_joins_each_run_of_frame_records_and_keeps_operations_in_order():
+    a, b, c = _record(1, 0, b"\xfd\x01"), _record(2, 0, b"\xfd\x02"), _record(5, 1, b"\xfe")
+    truth = (OP_TRUTH, 3, b"{}")
+    chan = (OP_CHANNEL, 1, "gcs", "tx", "p")
+    assert batch_frames([a, b, truth, chan, c]) == [
+        (OP_FRAMES, a + b),
+        truth,
+        chan,
+        (OP_FRAMES, c),
+    ]
+    assert batch_frames([]) == []
+
+
+@pytest.mark.parametrize("backend", ["thread", "process"])
+def test_frames_from_four_threads_are_all_in_the_file_byte_for_byte_in_order(tmp_path, backend):
+    raws = [raw for _t, _l, _d, raw in vehicle_frames(n_s=1.0)]
+    path = tmp_path / "threads.mcap"
+    rec = FlightRecorder(path, start_epoch_us=START_EPOCH_US, backend=backend,
+                         ship_interval_s=0.002)  # fmt: skip
+    n = 3000
+
+    def feed(k: int) -> None:
+        for i in range(n):
+            # a new peer now and then: channels are numbered while other threads record
+            rec.mavlink(i * 10, f"link{k}", "tx", f"127.0.0.1:{1000 + i // 1000}",
+                        raws[(i + k) % len(raws)])  # fmt: skip
+            if i % 100 == 0:
+                rec.truth(i * 10, {"pos_ned_m": [float(k), 0.0, 0.0], "q_wxyz": [1, 0, 0, 0]})
+
+    threads = [threading.Thread(target=feed, args=(k,)) for k in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    rec.close()
+    assert rec.stats["op_errors"] == 0
+    r = open_recording(path)
+    counts = r.message_counts()
+    assert counts["/sim/truth"] == 4 * n // 100
+    for k in range(4):
+        got = [(t, ch.metadata["peer"], bytes(d)) for ch, t, d in r.messages(
+            topics=[f"/mavlink/link{k}/tx"])]  # fmt: skip
+        want = [((START_EPOCH_US + i * 10) * 1000, f"127.0.0.1:{1000 + i // 1000}",
+                 raws[(i + k) % len(raws)]) for i in range(n)]  # fmt: skip
+        assert got == want
+
+
+def test_times_are_checked_and_integral_floats_accepted_as_before(tmp_path):
+    path = tmp_path / "times.mcap"
+    raw = vehicle_frames(n_s=0.1)[0][3]
+    with FlightRecorder(path, start_epoch_us=START_EPOCH_US, backend="thread") as rec:
+        rec.mavlink(3.0, "hil", "rx", "p", raw)  # an integral float is a time
+        with pytest.raises(ValueError, match="non-negative integer"):
+            rec.mavlink(2.5, "hil", "rx", "p", raw)
+        with pytest.raises(TypeError, match="integer number of microseconds"):
+            rec.mavlink("soon", "hil", "rx", "p", raw)
+        with pytest.raises(ValueError, match="one MAVLink frame"):
+            rec.mavlink(4, "hil", "rx", "p", b"\xfd" * 70_000)
+        with pytest.raises(TypeError, match="peer"):
+            rec.mavlink(4, "hil", "rx", ("127.0.0.1", 4560), raw)
+        rec.mavlink(5, "hil", "rx", "p", memoryview(raw))
+    r = open_recording(path)
+    got = [(t, bytes(d)) for _c, t, d in r.messages(topics=["/mavlink/hil/rx"])]
+    assert got == [((START_EPOCH_US + 3) * 1000, raw), ((START_EPOCH_US + 5) * 1000, raw)]
+
+
+def test_sink_skips_frames_on_unannounced_channels_and_a_truncated_tail_as_op_errors(tmp_path):
+    raws = [raw for _t, _l, _d, raw in vehicle_frames(n_s=0.1)]
+    path = tmp_path / "bad_frames.mcap"
+    sink = RecordingSink(path, start_epoch_us=START_EPOCH_US)
+    good = _record(1, 0, raws[0]) + _record(2, 7, raws[1]) + _record(3, 0, raws[2])
+    sink.apply([
+        (OP_CHANNEL, 0, "hil", "rx", "p"),
+        (OP_FRAMES, good),
+        (OP_FRAMES, _record(4, 0, raws[0]) + _record(5, 0, raws[1])[:-3]),
+    ])  # fmt: skip
+    assert sink.op_errors == 2  # channel 7 never named; the cut-off last record
+    assert "truncated" in sink.last_op_error
+    sink.close()
+    got = [bytes(d) for _c, _t, d in open_recording(path).messages(topics=["/mavlink/hil/rx"])]
+    assert got == [raws[0], raws[2], raws[0]]
+
+
+def test_controllers_snapshot_writes_what_one_controller_call_per_topic_writes(tmp_path):
+    topics = {
+        "rate": {"p": [1.0, 2.0, 3.0], "saturated": False, "sp": (0.1, 0.0, -0.2)},
+        "state": {"mode": "GUIDED", "armed": True, "thrust": 0.51},
+    }
+    paths = {}
+    for how in ("each", "snapshot"):
+        paths[how] = tmp_path / f"{how}.mcap"
+        with FlightRecorder(paths[how], start_epoch_us=START_EPOCH_US) as rec:
+            for i in range(5):
+                if how == "each":
+                    for name, values in topics.items():
+                        rec.controller(i * 20_000, name, values)
+                else:
+                    rec.controllers(i * 20_000, topics)
+    each, snap = open_recording(paths["each"]), open_recording(paths["snapshot"])
+    assert snap.message_counts() == each.message_counts() == {"/fcu/rate": 5, "/fcu/state": 5}
+    for topic in ("/fcu/rate", "/fcu/state"):
+        assert [(t, bytes(d)) for _c, t, d in snap.messages(topics=[topic])] == [
+            (t, bytes(d)) for _c, t, d in each.messages(topics=[topic])
+        ]
+    schemas = {c.topic: c.schema_data for c in snap.channels.values()}
+    assert schemas == {c.topic: c.schema_data for c in each.channels.values()}
+    with FlightRecorder(tmp_path / "bad.mcap", start_epoch_us=0, backend="thread") as rec:
+        with pytest.raises(TypeError, match="must be a mapping"):
+            rec.controllers(0, {"rate": 3.0})
+        with pytest.raises(ValueError, match="topic name"):
+            rec.controllers(0, {"bad name": {}})
+
+
+def test_shed_batch_counts_every_topic_of_a_controllers_snapshot():
+    shed: dict[str, int] = {}
+    kept = shed_batch([(OP_CONTROLLERS, 0, 8, b"{}"), (OP_FRAMES, b"")], shed)
+    assert kept == [(OP_FRAMES, b"")]
+    assert shed == {"controller": 8}
+
+
+def test_tap_truth_split_is_decode_truth_array():
+    tap = RecordingTap(FlightRecorder.__new__(FlightRecorder), lambda: 0)
+    data = [0.5 + i for i in range(N_TRUTH)] + [0.0] * (58 - N_TRUTH)
+    data[N_TRUTH - 1] = 1.0  # on_ground
+    fast = tap._truth_values(data)
+    slow = decode_truth_array(data)
+    assert list(fast) == list(slow)
+    for key, value in slow.items():
+        got = fast[key]
+        assert (tuple(got) if isinstance(got, list) else got) == value, key
+        assert type(got) is type(value) or isinstance(got, list)
+    assert fast["on_ground"] is True
+    # something other than pymavlink's list goes the general way
+    assert tap._truth_values(tuple(data)) == slow
+
+
+def _fly_tap(recorder, n_cycles: int = 200) -> RecordingTap:
+    autopilot = Autopilot(ParameterStore(None), frame="X")
+    clock = [0]
+    tap = RecordingTap(recorder, lambda: clock[0])
+    imu = ImuSample(0, (0.0, 0.0, -9.81), (0.0, 0.0, 0.0))
+    raw = vehicle_frames(n_s=0.1)[0][3]
+    for i in range(n_cycles):
+        t_us = i * 2500
+        clock[0] = t_us
+        truth = None
+        array = None
+        if i % 4 == 0:
+            truth = TruthSample(t_us, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.1), 47.39, 8.54, 500.0,
+                                (0.0, 0.0, 0.0), (0.0, 0.0, -9.81))  # fmt: skip
+            array = (t_us, [0.01] * N_TRUTH + [0.0] * (58 - N_TRUTH))
+        tap.frame("hil", "rx", "127.0.0.1:4560", raw)
+        tap.cycle(SensorFrame(t_us, imu, truth=truth), autopilot, (9000.0,) * 4, array)
+    return tap
+
+
+def test_tap_records_the_same_through_a_recorder_tee_as_straight(tmp_path):
+    """Through a RecorderTee (--foxglove), which has no `controllers`, internals go per topic."""
+    counts = []
+    for tee in (False, True):
+        rec = FlightRecorder(tmp_path / f"tee{tee}.mcap", start_epoch_us=START_EPOCH_US)
+        tap = _fly_tap(RecorderTee(rec, None) if tee else rec)
+        rec.close()
+        assert tap.errors == 0, tap.last_error
+        counts.append(open_recording(rec.path).message_counts())
+    assert counts[0] == counts[1]
+    assert counts[0]["/mavlink/hil/rx"] == 200
+    assert counts[0]["/sim/truth"] == 50
+    assert counts[0]["/fcu/state"] == 200 * 2500 // 20_000
+    assert sum(1 for t in counts[0] if t.startswith("/fcu/")) >= 5
+
+
+def test_fast_message_records_are_byte_identical_to_mcap_add_message(tmp_path, frames, monkeypatch):
+    """The sink's MessageAppender writes what mcap's own Writer.add_message writes, byte for
+    byte, chunk indexes and statistics included (here across many chunks: chunks closed by
+    size and by flush)."""
+    monkeypatch.setattr("logs.sink.MCAP_CHUNK_SIZE", 4096)
+    ops = [(OP_CHANNEL, 0, "hil", "rx", "p"), (OP_CHANNEL, 1, "gcs", "tx", "q")]
+    records = [_record(t, 0 if link == "hil" else 1, raw) for t, link, _d, raw in frames]
+    truth = [(OP_TRUTH, i * 10_000, {"pos_ned_m": [i, 0.0, -1.0], "q_wxyz": [1, 0, 0, 0]})
+             for i in range(40)]  # fmt: skip
+    files = {}
+    for fast in (True, False):
+        path = tmp_path / f"fast{fast}.mcap"
+        sink = RecordingSink(path, start_epoch_us=START_EPOCH_US, fast_messages=fast)
+        assert sink._append.__self__.fast is fast
+        sink.apply(ops + truth[:20])
+        sink.apply([(OP_FRAMES, b"".join(records[: len(records) // 2]))])
+        sink.flush()
+        sink.apply([(OP_FRAMES, b"".join(records[len(records) // 2 :])), *truth[20:]])
+        sink.close()
+        files[fast] = path.read_bytes()
+    assert files[True] == files[False]
+    r = open_recording(tmp_path / "fastTrue.mcap")
+    assert r.complete and r.indexed
+    with open(tmp_path / "fastTrue.mcap", "rb") as f:
+        assert len(make_reader(f).get_summary().chunk_indexes) > 5
+    assert r.message_counts()["/mavlink/hil/rx"] == sum(1 for f in frames if f[1] == "hil")

@@ -9,6 +9,15 @@ Per cycle, the actuator answer goes out first, so the sim (on the other core) in
 step while this process serves the GCS links and the recorder. `output_filters` may replace
 the core's motor answer before it goes out (the DO_MOTOR_TEST override while disarmed).
 
+Lockstep fast path: while sensor frames keep coming, the loop blocks on the sim socket alone and
+looks at the GCS sockets once per `GCS_POLL_PERIOD_US` of *sim* time (a zero-timeout `select`
+over them, then a poll if any is readable): on a 10 ms sim-time grid, so when a command takes
+effect depends on wall timing no more than before (it did already: on whichever cycle the loop
+happened to look), and a fast sim does not pay a dozen syscalls per step. When no sensor
+frame comes within `HIL_WAIT_S` of wall time (the sim is held at SIM_STOP_AT, paced slowly,
+or gone) the loop falls back to one `select` over every socket, so the GCS links are served at
+once, as they are while the sim is away.
+
 Reboot (MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN): `request_reboot()` only sets a flag, so the COMMAND_ACK
 goes out first; at the end of that pass `rebooter` builds a fresh core, parameter store (reloaded
 from the file) and protocol set over the same links and sim connection, and `install()` swaps
@@ -30,6 +39,10 @@ OutputFilter = Callable[[int, MotorOutputs], MotorOutputs]
 
 SIM_RETRY_S = 0.5
 SELECT_TIMEOUT_S = 0.1
+#: GCS sockets are looked at on this sim-time grid while lockstep frames keep coming.
+GCS_POLL_PERIOD_US = 10_000
+#: Wall time to wait for the next sensor frame before serving every socket with one select.
+HIL_WAIT_S = 0.02
 
 
 class FcuRuntime:
@@ -62,6 +75,11 @@ class FcuRuntime:
         self.reboots = 0
         self._reboot_requested = False
         self._sim_reconnected = False
+        self._next_gcs_poll_us = 0
+        self._sim_streaming = False  # sensor frames keep coming: take the lockstep fast path
+        # The lean path of `fcu.link.hil_transport.HilClientLink`, when the link has it.
+        self._send_actuator = getattr(hil, "send_actuator", None)
+        self._wait_hil = getattr(hil, "wait_readable", None)
 
     # -- reboot ----------------------------------------------------------------------------
     def request_reboot(self) -> bool:
@@ -110,7 +128,10 @@ class FcuRuntime:
         outputs = self.autopilot.step(frame)
         for output_filter in self.output_filters:
             outputs = output_filter(frame.time_us, outputs)
-        self.hil.send(actuator_message(frame.time_us, outputs.motor_cmd_norm, outputs.armed))
+        if self._send_actuator is not None:
+            self._send_actuator(frame.time_us, outputs.motor_cmd_norm, outputs.armed)
+        else:
+            self.hil.send(actuator_message(frame.time_us, outputs.motor_cmd_norm, outputs.armed))
         self.last_outputs = outputs
         self.cycles += 1
         self.gcs.on_cycle(frame)
@@ -143,8 +164,36 @@ class FcuRuntime:
             self.gcs.sim_link_changed(connected=True)
             self._log(f"fcu: connected to sim at tcp:{self.hil.remote[0]}:{self.hil.remote[1]}")
 
+    def _lockstep_pass(self) -> bool:
+        """Wait on the sim socket alone; handle what came. False if nothing came in time."""
+        wait = self._wait_hil
+        if wait is None or not wait(HIL_WAIT_S):
+            return False
+        received = self.hil.poll()
+        if not received:
+            return False  # a partial frame, or the sim closed the link
+        for rx in received:
+            self._handle_hil(rx)
+        t = self.sim_time_us
+        if t >= self._next_gcs_poll_us or self._reboot_requested:
+            self._next_gcs_poll_us = (t // GCS_POLL_PERIOD_US + 1) * GCS_POLL_PERIOD_US
+            socks = self.gcs.sockets()
+            try:
+                readable = select.select(socks, [], [], 0.0)[0] if socks else ()
+            except (OSError, ValueError):
+                readable = socks  # a socket closed under us; the polls notice
+            if readable:
+                self.gcs.poll()
+            if self._reboot_requested:
+                self._reboot()
+        return True
+
     def run_once(self, timeout_s: float = SELECT_TIMEOUT_S) -> None:
         self._ensure_sim()
+        if self._sim_streaming:
+            if self.hil.connected and self._lockstep_pass():
+                return
+            self._sim_streaming = False
         socks = self.hil.fileno_list() + self.gcs.sockets()
         if socks:
             try:
@@ -153,8 +202,11 @@ class FcuRuntime:
                 pass  # a socket closed under us; the polls below notice
         else:
             time.sleep(timeout_s)
-        for rx in self.hil.poll():
+        received = self.hil.poll()
+        for rx in received:
             self._handle_hil(rx)
+        if received:
+            self._sim_streaming = True
         self.service_links()
         if not self.hil.connected:
             self.gcs.idle_tick(time.monotonic())

@@ -2,8 +2,12 @@
 
 Sans-I/O: `HilEncoder` builds frames with pymavlink, `HilDecoder` parses a byte stream with
 pymavlink (robust parsing: garbage and bad CRC come back as BAD_DATA instead of raising) into
-typed events, and counts everything it drops. Dialect: ardupilotmega (a superset of common), so
-whatever an ArduPilot- or PX4-flavoured autopilot sends parses.
+typed events, and counts everything it drops. The per-step and 100 Hz frames (HIL_SENSOR,
+HIL_STATE_QUATERNION, DEBUG_FLOAT_ARRAY, ESC_TELEMETRY_1_TO_4 out; HIL_ACTUATOR_CONTROLS in) go
+through `sim.hil_codec` instead: the same bytes and values, without pymavlink's per-frame
+overhead (tests/unit/sim/test_hil_codec.py checks them against pymavlink byte for byte).
+Dialect: ardupilotmega (a superset of common), so whatever an ArduPilot- or PX4-flavoured
+autopilot sends parses.
 
 Wire units (MAVLink): HIL_SENSOR pressure hPa, mag gauss, SI otherwise; HIL_GPS degE7, mm, cm,
 cm/s, cdeg; HIL_STATE_QUATERNION degE7, mm, cm/s, milli-g; BATTERY_STATUS mV, cA, mAh, %.
@@ -26,6 +30,12 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sim.geo import LocalTangentFrame
+from sim.hil_codec import (
+    HIL_ACTUATOR_CONTROLS_ID,
+    decode_actuator_payload,
+    lean_frame,
+    split_frames,
+)
 from sim.physics.state import VehicleState
 from sim.sensors import G0_M_S2, GpsReading, SensorReadings
 
@@ -110,10 +120,24 @@ def _u16_cm(value_m: float) -> int:
 class HilEncoder:
     """Packs the sim's outgoing HIL messages. Holds one pymavlink encoder (sequence numbers)."""
 
-    def __init__(self, sysid: int = DEFAULT_SYSID, compid: int = DEFAULT_COMPID) -> None:
+    def __init__(
+        self, sysid: int = DEFAULT_SYSID, compid: int = DEFAULT_COMPID, *, lean: bool = True
+    ) -> None:
         if not (1 <= sysid <= 255 and 0 <= compid <= 255):
             raise ValueError(f"sysid must be 1..255 and compid 0..255, got {sysid}, {compid}")
         self._mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        #: Pack the per-step and 100 Hz messages with `sim.hil_codec` (same bytes as pymavlink);
+        #: False packs everything with pymavlink (the reference, for tests and the benchmark).
+        self.lean = lean
+
+    def _lean_pack(self, cls, fields: tuple) -> bytes | None:
+        """`cls(*fields).pack()` bytes via `sim.hil_codec` when lean (None: use pymavlink)."""
+        mav = self._mav
+        if not self.lean or mav.signing.sign_outgoing:
+            return None
+        frame = lean_frame(cls, fields, mav.seq, mav.srcSystem, mav.srcComponent)
+        mav.seq = (mav.seq + 1) & 0xFF
+        return frame
 
     def pack(self, msg: mavlink2.MAVLink_message) -> bytes:
         """Serialise any message with this link's ids and the next sequence number.
@@ -132,7 +156,7 @@ class HilEncoder:
         gx, gy, gz = r.imu.gyro_frd_rad_s
         mx, my, mz = r.mag.field_frd_gauss
         baro = r.baro
-        msg = mavlink2.MAVLink_hil_sensor_message(
+        fields = (
             r.time_us,
             ax,
             ay,
@@ -150,7 +174,8 @@ class HilEncoder:
             fields_updated(r),
             sensor_id,
         )
-        return self.pack(msg)
+        frame = self._lean_pack(mavlink2.MAVLink_hil_sensor_message, fields)
+        return frame or self.pack(mavlink2.MAVLink_hil_sensor_message(*fields))
 
     def hil_gps(self, gps: GpsReading, time_us: int) -> bytes:
         """HIL_GPS for one receiver solution (stamped with the time it is delivered)."""
@@ -190,7 +215,7 @@ class HilEncoder:
         p, q, r = state.omega_frd_rad_s.tolist()
         k = 1000.0 / G0_M_S2  # m/s^2 -> milli-g
         sx, sy, sz = state.specific_force_frd_m_s2.tolist()
-        msg = mavlink2.MAVLink_hil_state_quaternion_message(
+        fields = (
             time_us,
             state.q_wxyz.tolist(),
             p,
@@ -208,7 +233,8 @@ class HilEncoder:
             _clip_int(sy * k, -32767, 32767),
             _clip_int(sz * k, -32767, 32767),
         )
-        return self.pack(msg)
+        cls = mavlink2.MAVLink_hil_state_quaternion_message
+        return self._lean_pack(cls, fields) or self.pack(cls(*fields))
 
     def truth_array(self, state: VehicleState, time_us: int) -> bytes:
         """DEBUG_FLOAT_ARRAY "TRUTH": the `TRUTH_FIELDS` of `state`, stamped with sim time."""
@@ -220,10 +246,9 @@ class HilEncoder:
             else:
                 data += value.tolist()
         data += _TRUTH_PAD
-        msg = mavlink2.MAVLink_debug_float_array_message(
-            time_us, _TRUTH_NAME_BYTES, TRUTH_ARRAY_ID, data
-        )
-        return self.pack(msg)
+        fields = (time_us, _TRUTH_NAME_BYTES, TRUTH_ARRAY_ID, data)
+        cls = mavlink2.MAVLink_debug_float_array_message
+        return self._lean_pack(cls, fields) or self.pack(cls(*fields))
 
     def battery_status(self, state: VehicleState, consumed_mah: float, consumed_j: float) -> bytes:
         """BATTERY_STATUS: pack voltage (split over cell entries above 65.534 V), current, %."""
@@ -255,10 +280,9 @@ class HilEncoder:
         rpm = [_clip_int(w * _RAD_S_TO_RPM, 0, 65535) for w in state.motor_omega_rad_s.tolist()]
         volts_cv = _clip_int(state.battery_voltage_v * 100.0, 0, 65535)
         current_ca = [_clip_int(a * 100.0, 0, 65535) for a in state.motor_current_a.tolist()]
-        msg = mavlink2.MAVLink_esc_telemetry_1_to_4_message(
-            _ZEROS4, [volts_cv] * 4, current_ca, _ZEROS4, rpm, _ZEROS4
-        )
-        return self.pack(msg)
+        fields = (_ZEROS4, [volts_cv] * 4, current_ca, _ZEROS4, rpm, _ZEROS4)
+        cls = mavlink2.MAVLink_esc_telemetry_1_to_4_message
+        return self._lean_pack(cls, fields) or self.pack(cls(*fields))
 
     def param_value(self, name: str, value: float, count: int, index: int) -> bytes:
         """PARAM_VALUE (REAL32) for one SIM_* parameter."""
@@ -371,19 +395,39 @@ class HilDecoder:
             self._warn(reason, detail)
 
     def feed(self, data: bytes) -> list[HilEvent]:
-        """Parse `data` (any chunking); return the events it completes."""
+        """Parse `data` (any chunking); return the events it completes.
+
+        Clean HIL_ACTUATOR_CONTROLS frames are decoded by `sim.hil_codec` (the per-step hot
+        path); every other frame, and everything from the first byte that is not a clean
+        frame on (partial, garbage, bad CRC, MAVLink 1, signed), goes to pymavlink as before.
+        """
+        events: list[HilEvent] = []
+        if self._mav.buf_len() > 0:
+            self._feed_pymavlink(data, events)  # pymavlink holds a partial frame: it goes on
+            return events
+        frames, rest = split_frames(data)
+        for msg_id, start, end in frames:
+            if msg_id == HIL_ACTUATOR_CONTROLS_ID:
+                self.counters.frames += 1
+                time_us, controls, mode, flags = decode_actuator_payload(data[start + 10 : end - 2])
+                events.append(self._command(time_us, controls, mode, flags))
+            else:
+                self._feed_pymavlink(data[start:end], events)
+        if rest < len(data):
+            self._feed_pymavlink(data[rest:], events)
+        return events
+
+    def _feed_pymavlink(self, data: bytes, events: list[HilEvent]) -> None:
         try:
             msgs = self._mav.parse_buffer(data) or []
         except Exception as exc:  # pymavlink raises on some malformed input even when robust
             self._drop(GARBAGE, f"parser error {exc!r}")
             self.reset_stream()
-            return []
-        events: list[HilEvent] = []
+            return
         for msg in msgs:
             event = self._decode(msg)
             if event is not None:
                 events.append(event)
-        return events
 
     def _decode(self, msg: mavlink2.MAVLink_message) -> HilEvent | None:
         kind = msg.get_type()
@@ -410,9 +454,12 @@ class HilDecoder:
         return None
 
     def _actuator(self, msg: mavlink2.MAVLink_hil_actuator_controls_message) -> ActuatorCommand:
+        return self._command(int(msg.time_usec), msg.controls, int(msg.mode), int(msg.flags))
+
+    def _command(self, time_us: int, controls, mode: int, flags: int) -> ActuatorCommand:
         self.counters.actuator += 1
         motors = []
-        for raw in msg.controls[:MOTOR_COUNT]:
+        for raw in controls[:MOTOR_COUNT]:
             value = float(raw)
             if not math.isfinite(value):
                 self._drop(NONFINITE_ACTUATOR, f"controls value {value!r} treated as 0")
@@ -421,10 +468,9 @@ class HilDecoder:
                 self._drop(OUT_OF_RANGE_ACTUATOR, f"controls value {value!r} clamped to 0..1")
                 value = min(1.0, max(0.0, value))
             motors.append(value)
-        flags = int(msg.flags)
         return ActuatorCommand(
-            time_us=int(msg.time_usec),
+            time_us=time_us,
             motor_cmd_norm=(motors[0], motors[1], motors[2], motors[3]),
             lockstep=bool(flags & LOCKSTEP_FLAG),
-            armed=bool(int(msg.mode) & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED),
+            armed=bool(mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED),
         )

@@ -416,6 +416,8 @@ class HilServer:
             peer = conn.getpeername()
             self._say(f"autopilot connected from {peer[0]}:{peer[1]}")
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        for opt in (socket.SO_RCVBUF, socket.SO_SNDBUF):
+            conn.setsockopt(socket.SOL_SOCKET, opt, 1 << 20)
         conn.settimeout(5.0)  # a client that stops reading for 5 s is dropped
         session.connect()
         if self.reset_on_connect and self.connections > 1:
@@ -423,7 +425,11 @@ class HilServer:
         self.clock.set_speed(self._effective_speed(), session.world.time_us)
         was_lockstep = False
         was_held = False  # a world already held when a client connects is announced
-        sockets = [conn, self._listener]
+        # One registered poll object for the step loop (no select list built per step).
+        poller = select.poll()
+        conn_fd, listener_fd = conn.fileno(), self._listener.fileno()
+        poller.register(conn_fd, select.POLLIN)
+        poller.register(listener_fd, select.POLLIN)
         wall = time.monotonic
         corrupt_since_s: float | None = None
         handshake_until_s = wall() + self.handshake_s
@@ -468,15 +474,18 @@ class HilServer:
                         timeout_s = 0.2 if session.lockstep else 0.0
                     else:
                         timeout_s = min(delay_s, 0.2)
-                readable, _, _ = select.select(sockets, [], [], timeout_s)
-                if conn in readable:
+                events = poller.poll(timeout_s * 1000.0)
+                if not events:
+                    continue
+                ready_fds = [fd for fd, _ in events]
+                if conn_fd in ready_fds:
                     data = conn.recv(65536)
                     if not data:
                         break
                     reply = session.receive(data)
                     if reply:
                         conn.sendall(reply)
-                if self._listener in readable:
+                if listener_fd in ready_fds:
                     successor = self._take_or_refuse(conn)
                     if successor is not None:
                         break

@@ -121,25 +121,35 @@ class HilDecoder:
         return None
 
     def _sensor(self, m: mavlink2.MAVLink_hil_sensor_message) -> SensorFrame | None:
+        # Runs every control cycle: finiteness tested value by value, no generators.
+        isfinite = math.isfinite
         t = int(m.time_usec)
         flags = int(m.fields_updated)
-        acc = (m.xacc, m.yacc, m.zacc)
-        gyro = (m.xgyro, m.ygyro, m.zgyro)
-        if not _finite(*acc, *gyro) or t < 0:
+        ax, ay, az, gx, gy, gz = m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro
+        if not (
+            isfinite(ax)
+            and isfinite(ay)
+            and isfinite(az)
+            and isfinite(gx)
+            and isfinite(gy)
+            and isfinite(gz)
+            and t >= 0
+        ):
             self.counters.rejected += 1
             return None
-        imu = ImuSample(t, acc, gyro)
+        imu = ImuSample(t, (ax, ay, az), (gx, gy, gz))
         baro = None
         if flags & _ABS_PRESSURE:
-            if _finite(m.abs_pressure, m.temperature) and m.abs_pressure > 0:
-                baro = BaroSample(t, m.abs_pressure * 100.0, m.temperature)
+            p_hpa, temp_c = m.abs_pressure, m.temperature
+            if isfinite(p_hpa) and isfinite(temp_c) and p_hpa > 0:
+                baro = BaroSample(t, p_hpa * 100.0, temp_c)
             else:
                 self.counters.rejected += 1
         mag = None
         if flags & _MAG:
-            field = (m.xmag, m.ymag, m.zmag)
-            if _finite(*field):
-                mag = MagSample(t, field)
+            mx, my, mz = m.xmag, m.ymag, m.zmag
+            if isfinite(mx) and isfinite(my) and isfinite(mz):
+                mag = MagSample(t, (mx, my, mz))
             else:
                 self.counters.rejected += 1
         frame = SensorFrame(

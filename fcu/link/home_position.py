@@ -25,8 +25,8 @@ class HomeAnnouncer:
         gcs.on_each_cycle(self._on_cycle)
 
     def _on_cycle(self, frame: SensorFrame) -> None:
-        home = self.autopilot.status.home
-        if home is None or home == self._last:
+        home = self.autopilot.home
+        if home is None or home is self._last or home == self._last:
             return
         self._last = home
         msg = self._build()

@@ -66,6 +66,9 @@ Builder = Callable[[], "mavlink2.MAVLink_message | list[mavlink2.MAVLink_message
 FALLBACK_INTERVAL_US = 1_000_000  # "default rate" of a message that is in no group
 
 
+_NONE_DUE: list[str] = []  # shared empty answer of `LinkStreams.due` (never mutated)
+
+
 def default_interval_us(name: str) -> int:
     """The interval a message gets by default (its group's rate), for SET_MESSAGE_INTERVAL 0."""
     for group, names in STREAM_GROUPS.items():
@@ -89,6 +92,7 @@ class LinkStreams:
     def __init__(self) -> None:
         self.interval_us: dict[str, int] = {}
         self._due_us: dict[str, int] = {}
+        self._next_due_us = 0  # the earliest of `_due_us`: `due()` is free until then
         for group, rate in DEFAULT_GROUP_RATES_HZ.items():
             self.set_group(group, rate)
 
@@ -102,6 +106,7 @@ class LinkStreams:
             self.set_rate(name, rate_hz)
 
     def set_rate(self, name: str, rate_hz: float) -> None:
+        self._next_due_us = 0  # recomputed on the next `due()`
         if rate_hz <= 0:
             self.interval_us.pop(name, None)
             self._due_us.pop(name, None)
@@ -120,14 +125,19 @@ class LinkStreams:
             self.set_rate(name, 1e6 / interval_us)
 
     def due(self, time_us: int) -> list[str]:
+        """The messages due at `time_us` (their next due times move on); usually none."""
+        if time_us < self._next_due_us:
+            return _NONE_DUE
         out = []
-        for name, due in self._due_us.items():
+        due_us = self._due_us
+        for name, due in due_us.items():
             if time_us >= due:
                 interval = self.interval_us[name]
                 # Keep the phase but never fall behind by more than one period.
                 nxt = due + interval
-                self._due_us[name] = nxt if nxt > time_us else time_us + interval
+                due_us[name] = nxt if nxt > time_us else time_us + interval
                 out.append(name)
+        self._next_due_us = min(due_us.values(), default=time_us + FALLBACK_INTERVAL_US)
         return out
 
 
@@ -155,9 +165,14 @@ class StreamsProtocol:
 
     def _on_cycle(self, frame: SensorFrame) -> None:
         t = frame.time_us
-        cache: dict[str, list[mavlink2.MAVLink_message]] = {}
+        cache: dict[str, list[mavlink2.MAVLink_message]] | None = None
         for link in self.gcs.links:
-            for name in self.per_link[id(link)].due(t):
+            names = self.per_link[id(link)].due(t)
+            if not names:
+                continue
+            if cache is None:
+                cache = {}
+            for name in names:
                 if name not in cache:
                     builder = self.builders.get(name)
                     cache[name] = as_messages(builder() if builder is not None else None)

@@ -3,11 +3,14 @@ and vs the real fcu.
 
 Prints steps/s and the real-time factor (sim seconds per wall second) for the two-process
 lockstep loop, the sim time the real fcu reaches per wall second (read from its ATTITUDE
-time_boot_ms on a UDP GCS link), and the in-process cost of one HilSession step.
+time_boot_ms on a UDP GCS link), the in-process cost of one HilSession step, and the cost per
+frame of the hot HIL frames through pymavlink vs the lean codecs (`sim.hil_codec`,
+`fcu.link.hil_codec`), measured interleaved in the same run.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import socket
@@ -21,7 +24,12 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from fcu.link.hil import actuator_message
+from fcu.link.hil_codec import actuator_frame
+from fcu.link.hil_transport import HilClientLink, actuator_controls
+from fcu.link.transports import Link
 from sim.geo import DEFAULT_HOME
+from sim.hil_messages import HilDecoder, HilEncoder
 from sim.hil_server import HilSession
 from sim.physics import VehicleModel, load_airframe
 from sim.sensors import SensorConfig, SensorSuite
@@ -168,3 +176,73 @@ def test_real_fcu_lockstep_real_time_factor():
         f"{rtf:.2f}x, {rtf / STEP_S:,.0f} steps/s, {STEP_S / rtf * 1e6:.0f} µs per step"
     )
     assert rtf > 0
+
+
+def _min_us(fn, n: int = 2000, reps: int = 7) -> float:
+    """Best of `reps` runs of `n` calls, in µs per call (CPU time of this thread)."""
+    best = math.inf
+    for _ in range(reps):
+        t0 = time.thread_time()
+        for _ in range(n):
+            fn()
+        best = min(best, (time.thread_time() - t0) / n * 1e6)
+    return best
+
+
+def test_lean_hil_codec_vs_pymavlink_per_frame():
+    """µs per frame of the hot HIL frames, pymavlink vs the lean codecs, interleaved per rep."""
+    airframe = load_airframe("kisilowski2020")
+    model = VehicleModel(airframe, spawn_alt_m=10.0, physics_rate_hz=1200.0)
+    sensors = SensorSuite(SensorConfig(), np.random.default_rng(0), DEFAULT_HOME)
+    world = SimWorld(model, sensors, step_us=2500, spawn_alt_m=10.0)
+    state, readings = world.step((0.5,) * 4)
+    enc = {True: HilEncoder(lean=True), False: HilEncoder(lean=False)}
+    sensor_raw = enc[False].hil_sensor(readings)
+    truth_raw = enc[False].truth_array(state, 2500)
+    step_100hz = (
+        enc[False].hil_state_quaternion(state, 2500, world.sensors.frame)
+        + truth_raw
+        + enc[False].esc_telemetry(state)
+        + sensor_raw
+    )
+    ap = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    actuator_raw = actuator_message(2500, (0.5,) * 4, True).pack(ap)
+
+    class RefLink(Link):
+        def feed(self, data):
+            out: list = []
+            self._parse(("127.0.0.1", 4560), data, out)
+            return out
+
+    class RefDecoder(HilDecoder):
+        def feed(self, data):
+            events: list = []
+            self._feed_pymavlink(data, events)
+            return events
+
+    lean_link, ref_link = HilClientLink("hil", ("127.0.0.1", 4560), 1, 1), RefLink("hil", 1, 1)
+    lean_dec, ref_dec = HilDecoder(), RefDecoder()
+    cases = [
+        ("sim: encode HIL_SENSOR", lambda: enc[False].hil_sensor(readings),
+         lambda: enc[True].hil_sensor(readings)),
+        ("sim: encode DEBUG_FLOAT_ARRAY TRUTH", lambda: enc[False].truth_array(state, 2500),
+         lambda: enc[True].truth_array(state, 2500)),
+        ("sim: decode HIL_ACTUATOR_CONTROLS", lambda: ref_dec.feed(actuator_raw),
+         lambda: lean_dec.feed(actuator_raw)),
+        ("fcu: encode HIL_ACTUATOR_CONTROLS",
+         lambda: actuator_message(2500, (0.5,) * 4, True).pack(ap),
+         lambda: actuator_frame(2500, actuator_controls((0.5,) * 4), 128, 1, 0, 1, 1)),
+        ("fcu: decode HIL_SENSOR", lambda: ref_link.feed(sensor_raw),
+         lambda: lean_link.feed(sensor_raw)),
+        ("fcu: decode a 100 Hz step (4 frames)", lambda: ref_link.feed(step_100hz),
+         lambda: lean_link.feed(step_100hz)),
+    ]  # fmt: skip
+    print("\nHIL codec, µs per call (best of 7 x 2000, thread CPU time, interleaved):")
+    print(f"  {'':<40}{'pymavlink':>10}{'lean':>8}{'ratio':>8}")
+    for name, ref, lean in cases:
+        a = b = math.inf
+        for _ in range(3):  # interleave A, B, A, B ...
+            a = min(a, _min_us(ref, 1000, 3))
+            b = min(b, _min_us(lean, 1000, 3))
+        print(f"  {name:<40}{a:>10.1f}{b:>8.1f}{a / b:>7.1f}x")
+        assert a > 0 and b > 0

@@ -3,7 +3,9 @@
 (a) The two-process lockstep stack (launcher `--speed max`, TCP GCS flying a scripted flight:
     arm, takeoff 10 m, hold, land; telemetry also streaming to a UDP listener on the GCS port),
     recording on and with `--no-record`: sim seconds (the vehicle's `time_boot_ms`) per wall
-    second. The gap is the recording cost (issue 6 target: <= 10 %).
+    second. The gap is the recording cost (issue 6 target: <= 10 %). Also the CPU time the sim
+    and the fcu process each spend per 400 Hz cycle over the flight (Linux /proc; NaN elsewhere):
+    the figure that does not depend on how busy the machine is (issue 3).
 (b) The in-process loop (`tests/integration/harness.Loop`, no sockets) hovering for 60 s.
 Then a per-cycle breakdown of (b): physics, sensors, Autopilot.step, the rest of the harness.
 
@@ -12,6 +14,8 @@ Figures are wall-clock and depend on the machine and its load: they are printed,
 
 from __future__ import annotations
 
+import math
+import os
 import socket
 import threading
 import time
@@ -23,6 +27,7 @@ from tests.e2e.stack import Stack, free_port
 
 pytestmark = [pytest.mark.bench, pytest.mark.filterwarnings("ignore:airframe")]
 FLIGHT_SIM_S = 60.0
+FCU_HZ = 400.0  # sensor frames (lockstep steps, fcu cycles) per sim second
 TAKEOFF_ALT_M = 10.0
 
 
@@ -56,6 +61,30 @@ class UdpSink:
         self.sock.close()
 
 
+def _stack_processes(launcher_pid: int) -> dict[str, int]:
+    """{"sim": pid, "fcu": pid} of the launcher's children (Linux /proc; {} elsewhere)."""
+    out: dict[str, int] = {}
+    try:
+        for tid in os.listdir(f"/proc/{launcher_pid}/task"):
+            with open(f"/proc/{launcher_pid}/task/{tid}/children") as f:
+                for pid in f.read().split():
+                    with open(f"/proc/{pid}/cmdline", "rb") as c:
+                        argv = c.read().split(b"\0")
+                    for role in ("sim", "fcu"):
+                        if role.encode() in argv[1:3]:
+                            out[role] = int(pid)
+    except OSError:
+        return {}
+    return out
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process so far (Linux /proc)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def scripted_flight(tmp_path, record: bool) -> dict[str, float]:
     """Arm, take off to 10 m, hold, land, all within 60 s of sim time; figures of the run."""
     port = free_port(socket.SOCK_DGRAM)
@@ -64,6 +93,8 @@ def scripted_flight(tmp_path, record: bool) -> dict[str, float]:
     v = stack.connect()
     try:
         v.wait_armable()
+        procs = _stack_processes(stack.proc.pid)
+        cpu0 = {role: _cpu_s(pid) for role, pid in procs.items()}
         sim0, wall0 = v.sim_time_s, time.perf_counter()
         assert v.set_mode("GUIDED") == 0 and v.arm() == 0 and v.takeoff(TAKEOFF_ALT_M) == 0
         v.wait_rel_alt_m(TAKEOFF_ALT_M - 0.5, TAKEOFF_ALT_M + 0.5, minimum_duration_s=2.0)
@@ -73,13 +104,16 @@ def scripted_flight(tmp_path, record: bool) -> dict[str, float]:
         if v.sim_time_s < sim0 + FLIGHT_SIM_S:
             v.run_for(sim0 + FLIGHT_SIM_S - v.sim_time_s)
         sim_s, wall_s = v.sim_time_s - sim0, time.perf_counter() - wall0
+        cycles = sim_s * FCU_HZ
+        cpu_us = {role: (_cpu_s(pid) - cpu0[role]) / cycles * 1e6 for role, pid in procs.items()}
     finally:
         v.close()
         stack.stop()
         sink.close()
     size = stack.record_path.stat().st_size if record and stack.record_path.exists() else 0
     return {"sim_s": sim_s, "wall_s": wall_s, "rtf": sim_s / wall_s, "udp_datagrams":
-            sink.datagrams, "mcap_bytes": size}  # fmt: skip
+            sink.datagrams, "mcap_bytes": size, "sim_cpu_us": cpu_us.get("sim", math.nan),
+            "fcu_cpu_us": cpu_us.get("fcu", math.nan)}  # fmt: skip
 
 
 @pytest.mark.timeout(900)
@@ -91,11 +125,12 @@ def test_stack_real_time_factor_with_and_without_recording(tmp_path):
         rows.append((record, scripted_flight(d, record)))
     print("\nlockstep stack, --speed max, scripted 60 s flight (arm, takeoff 10 m, hold, land)")
     print(f"{'recording':<11}{'sim s':>8}{'wall s':>9}{'sim/wall':>10}{'UDP dgrams':>12}"
-          f"{'MCAP MB':>9}")  # fmt: skip
+          f"{'MCAP MB':>9}{'sim CPU':>10}{'fcu CPU':>10}  (CPU: µs per 400 Hz cycle)")  # fmt: skip
     for record, f in rows:
         mb = f["mcap_bytes"] / 1e6
         print(f"{'on' if record else 'off':<11}{f['sim_s']:>8.1f}{f['wall_s']:>9.2f}"
-              f"{f['rtf']:>10.2f}{f['udp_datagrams']:>12}{mb:>9.2f}")  # fmt: skip
+              f"{f['rtf']:>10.2f}{f['udp_datagrams']:>12}{mb:>9.2f}"
+              f"{f['sim_cpu_us']:>10.0f}{f['fcu_cpu_us']:>10.0f}")  # fmt: skip
     on, off = rows[0][1]["rtf"], rows[1][1]["rtf"]
     print(
         f"recording cost: {100.0 * (1.0 - on / off):.1f} % of the no-record speed "

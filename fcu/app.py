@@ -22,6 +22,7 @@ from fcu.link.ftp import FtpServer
 from fcu.link.gcs import GcsEndpoint
 from fcu.link.heartbeat import HeartbeatProtocol
 from fcu.link.hil import decode_truth_array
+from fcu.link.hil_transport import HilClientLink
 from fcu.link.home_position import HomeAnnouncer  # GCS link issue (D3)
 from fcu.link.link_health import LinkHealthReporter  # GCS link issue (D3)
 from fcu.link.manual_control import ManualControlProtocol  # missions issue (C2)
@@ -33,9 +34,10 @@ from fcu.link.motor_test import MotorTest  # GCS link issue (D3)
 from fcu.link.offboard import OffboardProtocol  # missions issue (C2)
 from fcu.link.params import ParamProtocol
 from fcu.link.preflight_commands import PreflightCommands  # GCS link issue (D3)
+from fcu.link.signing import SigningKeyFile, SigningProtocol, key_file_for  # signing (9)
 from fcu.link.streams import StreamsProtocol
 from fcu.link.timesync import TimesyncProtocol  # GCS link issue (D3)
-from fcu.link.transports import Link, TcpClientLink, TcpServerLink, UdpOutLink
+from fcu.link.transports import Link, TcpServerLink, UdpOutLink
 from fcu.link.vehicle_commands import VehicleCommands
 from fcu.runtime import FcuRuntime
 
@@ -60,15 +62,43 @@ class FcuConfig:
 
 
 class RecordingTap:
-    """Feeds the flight recorder from the links and the control loop (sim time stamps)."""
+    """Feeds the flight recorder from the links and the control loop (sim time stamps).
+
+    `frame` runs for every MAVLink frame on every link (tens of thousands per wall second at
+    25x real time), so it is one call into the recorder's `mavlink` (bound once here), which
+    only queues the bytes. `cycle` runs every control cycle and does its work at the rates of
+    the records only: truth when the sim sent one (100 Hz), internals every
+    `INTERNALS_PERIOD_US` of sim time.
+    """
 
     def __init__(self, recorder, runtime_time) -> None:
+        from fcu.link.hil import TRUTH_GROUPS  # the truth array layout, read once
+
         self.recorder = recorder
+        self._mavlink = recorder.mavlink
+        # one snapshot for all internals topics when the recorder takes it (a RecorderTee does
+        # not: then one `controller` call per topic)
+        self._controllers = getattr(recorder, "controllers", None)
         self._now_us = runtime_time
         self._next_internals_us = 0
         self._truth_origin: tuple[float, float, float] | None = None
         self.errors = 0
         self.last_error = ""
+        layout, at = [], 0
+        for name, size in TRUTH_GROUPS:
+            layout.append((name, at, at + size if size > 1 else None))
+            at += size
+        self._truth_layout = tuple(layout)
+        self._truth_len = at
+
+    def _truth_values(self, data) -> dict[str, object]:
+        """The sim's truth array split into named groups, as `decode_truth_array` does, with
+        slices instead of per-element float() (a list of floats from pymavlink: ~3x cheaper)."""
+        if type(data) is not list or len(data) < self._truth_len:
+            return decode_truth_array(data)
+        values = {name: data[a] if b is None else data[a:b] for name, a, b in self._truth_layout}
+        values["on_ground"] = bool(values["on_ground"])
+        return values
 
     def _failed(self, exc: Exception) -> None:
         self.errors += 1
@@ -76,7 +106,7 @@ class RecordingTap:
 
     def frame(self, link: str, direction: str, peer: str, raw: bytes) -> None:
         try:
-            self.recorder.mavlink(self._now_us(), link, direction, peer, raw)
+            self._mavlink(self._now_us(), link, direction, peer, raw)
         except Exception as exc:  # the recorder must never take the autopilot down
             self._failed(exc)
 
@@ -89,7 +119,7 @@ class RecordingTap:
                 self.recorder.set_home(*self._truth_origin)
             if truth_array is not None:
                 # The sim's full truth (forces, moments, rotor speeds) when it sends it.
-                values = decode_truth_array(truth_array[1])
+                values = self._truth_values(truth_array[1])
                 if truth is not None:
                     values.update(
                         lat_deg=truth.lat_deg, lon_deg=truth.lon_deg, alt_amsl_m=truth.alt_amsl_m
@@ -116,8 +146,12 @@ class RecordingTap:
                 self.recorder.truth(t, values)
             if t >= self._next_internals_us:
                 self._next_internals_us = t + INTERNALS_PERIOD_US
-                for name, values in _internals_topics(autopilot.internals()).items():
-                    self.recorder.controller(t, name, values)
+                topics = _internals_topics(autopilot.internals())
+                if self._controllers is not None:
+                    self._controllers(t, topics)
+                else:
+                    for name, values in topics.items():
+                        self.recorder.controller(t, name, values)
         except Exception as exc:
             self._failed(exc)
 
@@ -195,7 +229,7 @@ def build_fcu(cfg: FcuConfig, *, on_ready=None) -> tuple[FcuRuntime, object]:
     tap = RecordingTap(recorder, now_us) if recorder is not None else None
     frame_tap = tap.frame if tap is not None else None
 
-    hil = TcpClientLink("hil", cfg.sim, cfg.sysid, 1, tap=frame_tap)
+    hil = HilClientLink("hil", cfg.sim, cfg.sysid, 1, tap=frame_tap)
     links: list[Link] = []
     for i, out in enumerate(cfg.outs):
         links.append(
@@ -266,6 +300,13 @@ def build_fcu(cfg: FcuConfig, *, on_ready=None) -> tuple[FcuRuntime, object]:
         PreflightCommands(commands, autopilot, heartbeat.send_text, request_reboot, now_us,
                           motor_test)  # fmt: skip
         # --- end D3
+        # --- signing (issue 9): key beside the parameter file, loaded at boot and each reboot
+        signing = SigningProtocol(
+            gcs, SigningKeyFile(key_file_for(cfg.params_path)), send_text=heartbeat.send_text
+        )
+        if signing.last_error:
+            print(f"fcu: {signing.last_error}", file=sys.stderr, flush=True)
+        # --- end signing
         protocols = {  # kept for tests and counters
             "heartbeat": heartbeat,
             "streams": streams,
@@ -277,6 +318,7 @@ def build_fcu(cfg: FcuConfig, *, on_ready=None) -> tuple[FcuRuntime, object]:
             "offboard": offboard,  # C2
             "manual_control": manual,  # C2
             "motor_test": motor_test,  # D3
+            "signing": signing,  # issue 9
         }
         return autopilot, gcs, protocols, [motor_test.apply]
 

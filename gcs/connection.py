@@ -174,7 +174,9 @@ class VehicleState:
         return math.nan if pos is None else pos.relative_alt / 1000.0
 
 
-def open_mavlink2(url: str, **kwargs: Any) -> Any:
+def open_mavlink2(
+    url: str, *, signing_sysid: int | None = None, use_stored_key: bool = True, **kwargs: Any
+) -> Any:
     """`mavutil.mavlink_connection(url, ...)` speaking MAVLink 2 from its first packet.
 
     pymavlink picks the wire version from the MAVLINK20 environment variable (as MAVProxy does,
@@ -182,9 +184,22 @@ def open_mavlink2(url: str, **kwargs: Any) -> Any:
     packet, and MAVLink 1 silently drops extension fields: `mission_type` (a fence or rally
     upload would land in the mission) and COMMAND_ACK's extras. The late switch also replaces
     `conn.mav`, resetting its sequence number.
+
+    With a signing key stored for the vehicle (`gcs signing setup`), the link signs with it: for
+    `signing_sysid` at once, else from the first autopilot HEARTBEAT heard (`gcs.signing`).
     """
     os.environ["MAVLINK20"] = "1"
-    return mavutil.mavlink_connection(url, **kwargs)
+    conn = mavutil.mavlink_connection(url, **kwargs)
+    conn.quadsitl_signing_sysid = None
+    if use_stored_key:
+        from gcs.signing import attach_stored_keys  # gcs.signing imports this module
+
+        try:
+            attach_stored_keys(conn, signing_sysid)
+        except BaseException:
+            conn.close()
+            raise
+    return conn
 
 
 def is_vehicle_heartbeat(msg: Any) -> bool:
@@ -227,8 +242,12 @@ class VehicleLink:
         timeout_s: float = DEFAULT_TIMEOUT_S,
         sysid: int | None = None,
         send_heartbeats: bool = True,
+        use_stored_key: bool = True,
     ) -> VehicleLink:
-        """Open `url` (does not wait for the vehicle; call `wait_heartbeat`)."""
+        """Open `url` (does not wait for the vehicle; call `wait_heartbeat`).
+
+        Signs with the vehicle's stored signing key when there is one (`use_stored_key`).
+        """
         if not url or (":" not in url and not url.startswith("/dev/")):
             raise UsageError(f"--connect needs a pymavlink URL like {DEFAULT_URL}, got {url!r}")
         if sysid is not None and not 1 <= sysid <= 255:
@@ -241,6 +260,8 @@ class VehicleLink:
                 autoreconnect=False,
                 retries=1,
                 dialect="ardupilotmega",
+                signing_sysid=sysid,
+                use_stored_key=use_stored_key,
             )
         except (OSError, ValueError) as exc:
             raise GcsError(
@@ -325,9 +346,24 @@ class VehicleLink:
             self.target_system = msg.get_srcSystem()
             self.target_component = msg.get_srcComponent()
             self.state.last["HEARTBEAT"] = msg
+            self._check_signing(msg)
             return msg
         who = f"system {self.target_system}" if self.target_system else "a vehicle"
         raise GcsError(f"no heartbeat from {who} on {self.url} within {self.timeout_s:g} s")
+
+    def _check_signing(self, msg: Any) -> None:
+        """A vehicle we hold a key for must talk signed: say so instead of timing out later."""
+        if getattr(self.conn, "quadsitl_signing_sysid", None) != msg.get_srcSystem():
+            return
+        buf = msg.get_msgbuf()
+        if not (buf[0] == 0xFD and buf[2] & 0x01):
+            from gcs.signing import key_path
+
+            path = key_path(msg.get_srcSystem())
+            raise GcsError(
+                f"vehicle {msg.get_srcSystem()} talks unsigned but a signing key is stored for "
+                f"it ({path}): run `gcs signing setup` again, or delete that file"
+            )
 
     def wait_for(
         self,

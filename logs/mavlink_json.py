@@ -2,6 +2,8 @@
 
 Decoding goes through pymavlink (ardupilotmega dialect, which includes common); the JSON schema
 of a type is built from pymavlink's own field tables, so it matches what the decoder produces.
+Secrets are never decoded into a log: SETUP_SIGNING's `secret_key` (the MAVLink 2 signing key)
+comes out as null, whatever the frame holds (`REDACTED_FIELDS`).
 """
 
 from __future__ import annotations
@@ -22,6 +24,9 @@ _INTEGER_TYPES = {
     "uint64_t",
     "uint8_t_mavlink_version",
 }
+
+#: (message, field) never written to a log in clear: decoded as null, schema says why.
+REDACTED_FIELDS = frozenset({("SETUP_SIGNING", "secret_key")})
 
 
 class FrameDecodeError(ValueError):
@@ -58,7 +63,11 @@ class FrameDecoder:
                 "msgid": msg.get_msgId(),
             }
         }
+        kind = msg.get_type()
         for name in msg._fieldnames:
+            if (kind, name) in REDACTED_FIELDS:
+                fields[name] = None
+                continue
             value = getattr(msg, name)
             if isinstance(value, bytes | bytearray):
                 value = value.decode("utf-8", "replace")
@@ -69,7 +78,7 @@ class FrameDecoder:
                     None if isinstance(v, float) and not math.isfinite(v) else v for v in value
                 ]
             fields[name] = value
-        return msg.get_type(), fields
+        return kind, fields
 
 
 def _field_schema(ctype: str, length: int) -> dict[str, Any]:
@@ -102,6 +111,9 @@ def message_schema(name: str) -> dict[str, Any]:
         }
     }
     for fname, ctype in zip(cls.fieldnames, cls.fieldtypes, strict=True):
+        if (name, fname) in REDACTED_FIELDS:
+            props[fname] = {"type": "null", "description": "redacted: never logged"}
+            continue
         props[fname] = _field_schema(ctype, lengths.get(fname, 0))
     return {
         "title": f"mavlink.{name}",

@@ -6,6 +6,11 @@ bad length) and "cmd_bad" (commands DENIED because a parameter was NaN where a n
 or ±inf anywhere, counted over all links). Nothing is sent while both are zero, so a clean link
 looks exactly like ArduCopter's. The counters are also in `LinkCounters` / `CommandProtocol`
 for tests and the log.
+
+With MAVLink 2 signing on (`fcu.link.signing`), a link that has refused frames also gets, at the
+same rate, "sig_unsign" (unsigned frames), "sig_badsig" (wrong key or altered) and "sig_replay"
+(a timestamp already seen, or a new stream over a minute old): frames that never reached a
+handler. They go out signed, so only the key holder's ground station can trust them.
 """
 
 from __future__ import annotations
@@ -36,8 +41,18 @@ class LinkHealthReporter:
         time_boot_ms = (t // 1000) & 0xFFFFFFFF
         cmd_bad = min(self.commands.nonfinite_refused, 2**31 - 1)
         for link in self.gcs.links:
-            rx_bad = min(link.counters.rx_bad, 2**31 - 1)
-            if rx_bad == 0 and cmd_bad == 0:
-                continue
-            link.send(mavlink2.MAVLink_named_value_int_message(time_boot_ms, b"rx_bad", rx_bad))
-            link.send(mavlink2.MAVLink_named_value_int_message(time_boot_ms, b"cmd_bad", cmd_bad))
+            c = link.counters
+            rx_bad = min(c.rx_bad, 2**31 - 1)
+            if rx_bad != 0 or cmd_bad != 0:
+                link.send(mavlink2.MAVLink_named_value_int_message(time_boot_ms, b"rx_bad", rx_bad))
+                link.send(
+                    mavlink2.MAVLink_named_value_int_message(time_boot_ms, b"cmd_bad", cmd_bad)
+                )
+            if c.rx_signing_refused != 0:
+                for name, value in (
+                    (b"sig_unsign", c.rx_unsigned),
+                    (b"sig_badsig", c.rx_bad_signature),
+                    (b"sig_replay", c.rx_replay),
+                ):
+                    value = min(value, 2**31 - 1)
+                    link.send(mavlink2.MAVLink_named_value_int_message(time_boot_ms, name, value))

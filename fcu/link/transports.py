@@ -6,6 +6,11 @@ the peer it came from; `send(msg)` packs one message and sends it to every peer 
 A link keeps one pymavlink parser per peer (byte streams never mix) and one encoder (so the
 sequence number counts per link, as ArduPilot's channels do). Malformed input is counted, never
 raised. Nothing here knows what the messages mean.
+
+A GCS link may carry MAVLink 2 signing (`fcu.link.signing`, installed with `set_signing`): then
+every frame it sends is signed, and a frame that fails the signing gate is counted (unsigned,
+bad signature, replay) and never returned by `poll()`. The tap still sees every frame on the
+wire, except that SETUP_SIGNING reaches it with the key bytes zeroed (the key is never logged).
 """
 
 from __future__ import annotations
@@ -17,6 +22,14 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from fcu.link.signing import (
+    SETUP_SIGNING_ID,
+    SigningState,
+    Verdict,
+    redact_setup_signing,
+    unsign_encoder,
+)
 
 Peer = tuple[str, int]
 #: Called for every frame on the wire: (link name, "rx"|"tx", peer "host:port", raw bytes).
@@ -35,6 +48,14 @@ class LinkCounters:
     rx_bytes: int = 0
     tx_errors: int = 0
     peers_seen: set[str] = field(default_factory=set)
+    # MAVLink 2 signing gate (only while signing is on): frames refused, never handled
+    rx_unsigned: int = 0  # no signature (RADIO_STATUS / RADIO excepted)
+    rx_bad_signature: int = 0  # signed with another key, or altered
+    rx_replay: int = 0  # a timestamp already seen on its stream, or a new stream > 1 min old
+
+    @property
+    def rx_signing_refused(self) -> int:
+        return self.rx_unsigned + self.rx_bad_signature + self.rx_replay
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,31 +89,70 @@ class Link:
         self._sysid = sysid
         self._compid = compid
         self.tap = tap
+        self.signing: SigningState | None = None  # set by SigningProtocol; never on the HIL link
+        self.link_id = 0  # MAVLink 2 signature link id of this link
+
+    def set_signing(self, state: SigningState | None, link_id: int) -> None:
+        """Sign everything sent and gate everything received with `state` (None: off)."""
+        self.signing = state
+        self.link_id = link_id & 0xFF
+        if state is None:
+            unsign_encoder(self._encoder)
 
     # -- parsing ---------------------------------------------------------------------------
+    #: Datagram links: a MAVLink frame never spans two datagrams (MAVLink over UDP sends whole
+    #: frames), so bytes of a frame cut short in one datagram are dropped before the next is
+    #: parsed instead of swallowing its first frame. Stream links (TCP) keep them.
+    datagrams = False
+
     def _parse(self, peer: Peer, data: bytes, out: list[Received]) -> None:
         parser = self._parsers.get(peer)
         if parser is None:
             parser = self._parsers[peer] = new_codec(self._sysid, self._compid)
             self.counters.peers_seen.add(_peer_str(peer))
+        elif self.datagrams and parser.buf_index < len(parser.buf):
+            self.counters.rx_bad += 1  # the truncated frame left from the last datagram
+            del parser.buf[:]
+            parser.buf_index = 0
+            parser.expected_length = mavlink2.HEADER_LEN_V1 + 2
         self.counters.rx_bytes += len(data)
         try:
             msgs = parser.parse_buffer(data) or []
         except Exception:  # pymavlink raises on some malformed input even when robust
             self.counters.rx_bad += 1
             return
+        signing = self.signing
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
                 self.counters.rx_bad += 1
                 continue
             raw = bytes(msg.get_msgbuf())
             self.counters.rx_frames += 1
+            msg_id = msg.get_msgId()
             if self.tap is not None:
-                self.tap(self.name, "rx", _peer_str(peer), raw)
+                logged = redact_setup_signing(raw) if msg_id == SETUP_SIGNING_ID else raw
+                self.tap(self.name, "rx", _peer_str(peer), logged)
+            if signing is not None:
+                verdict = signing.check(raw, msg_id, msg.get_srcSystem(), msg.get_srcComponent())
+                if verdict > Verdict.ALLOWED_UNSIGNED:
+                    self._refused(verdict)
+                    continue
             out.append(Received(msg, raw, peer))
 
+    def _refused(self, verdict: Verdict) -> None:
+        if verdict is Verdict.UNSIGNED:
+            self.counters.rx_unsigned += 1
+        elif verdict is Verdict.BAD_SIGNATURE:
+            self.counters.rx_bad_signature += 1
+        else:
+            self.counters.rx_replay += 1
+
     def _pack(self, msg: mavlink2.MAVLink_message) -> bytes:
-        raw = msg.pack(self._encoder)
+        signing = self.signing
+        if signing is None:
+            raw = msg.pack(self._encoder)
+        else:
+            raw = signing.sign(msg, self._encoder, self.link_id)
         self._encoder.seq = (self._encoder.seq + 1) % 256  # pymavlink counts only in send()
         return raw
 
@@ -123,6 +183,8 @@ class UdpOutLink(Link):
     (or given) local port, stream to the target, and whoever sends to our port is added as a peer
     so MAVProxy/QGC/MAVSDK talking from elsewhere get the replies too.
     """
+
+    datagrams = True
 
     def __init__(
         self,
@@ -156,9 +218,15 @@ class UdpOutLink(Link):
                 continue
             except OSError:
                 return out
-            if peer not in self._peers:
-                self._peers.append(peer)
+            if peer in self._peers:
+                self._parse(peer, data, out)
+                continue
+            accepted = len(out)
             self._parse(peer, data, out)
+            # A new peer gets our traffic once it has sent one frame we take: while signing is
+            # on, a sender without the key (or a spoofed source) is not streamed to.
+            if self.signing is None or len(out) > accepted:
+                self._peers.append(peer)
 
     def send(self, msg: mavlink2.MAVLink_message, peer: Peer | None = None) -> None:
         raw = self._pack(msg)

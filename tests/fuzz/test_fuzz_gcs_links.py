@@ -65,7 +65,9 @@ def test_mutated_frames_never_escape_a_handler_and_the_vehicle_still_flies(tmp_p
             endpoints.setdefault(id(v.runtime.gcs), v.runtime.gcs)
         errors = {k: e.handler_errors for k, e in endpoints.items()}
         last = [e.last_handler_error for e in endpoints.values() if e.handler_errors]
-        print(f"\nGCS fuzz: {n} datagrams {dict(kinds)}; reboots {v.runtime.reboots}")
+        signed = v.runtime.protocols["signing"].enabled  # a fuzzed SETUP_SIGNING may set a key
+        print(f"\nGCS fuzz: {n} datagrams {dict(kinds)}; reboots {v.runtime.reboots}; "
+              f"signing {'enabled by a fuzzed SETUP_SIGNING' if signed else 'off'}")  # fmt: skip
         print(f"rx_bad {v.link.counters.rx_bad} rx_frames {v.link.counters.rx_frames} "
               f"foreign {sum(e.ignored_foreign for e in endpoints.values())}")  # fmt: skip
         assert sum(errors.values()) == 0, last

@@ -101,12 +101,29 @@ class FlyingFcu:
     def command(self, command: int, *params: float) -> int:
         """COMMAND_LONG to the vehicle; the result of its COMMAND_ACK."""
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
+        self._sign_as_key_owner()
         self.received.clear()
         self.send_raw(mavlink2.MAVLink_command_long_message(1, 1, command, 0, *p).pack(self.tx))
         self.drain()
         acks = [m for m in self.received if m.get_type() == "COMMAND_ACK" and m.command == command]
         assert acks, f"no COMMAND_ACK for command {command}"
         return int(acks[-1].result)
+
+    def _sign_as_key_owner(self) -> None:
+        """Sign our commands if the vehicle signs: a fuzzed SETUP_SIGNING addressed to it is a
+        valid request while signing is off (ArduPilot accepts it from any link then), so fuzzing
+        may legitimately have installed a random key. We then fly as whoever owns that key would;
+        the rejection of unsigned input itself is tested in tests/e2e/test_signing.py."""
+        state = self.runtime.protocols["signing"].state
+        s = self.tx.signing
+        if state is None:
+            s.sign_outgoing = False
+            return
+        if s.secret_key != state.secret_key:
+            s.secret_key = state.secret_key
+            s.link_id = 7  # a stream of our own, newer than anything the fuzz sent
+            s.timestamp = state.timestamp + 1
+        s.sign_outgoing = True
 
     def texts(self) -> list[str]:
         return [m.text for m in self.received if m.get_type() == "STATUSTEXT"]

@@ -13,7 +13,14 @@ import importlib
 import sys
 
 #: Modules that add commands, in the order `gcs --help` lists them.
-COMMAND_MODULES = ("gcs.log_commands", "gcs.gesture.cli", "gcs.vehicle_cli", "gcs.relay")
+COMMAND_MODULES = (
+    "gcs.log_commands",
+    "gcs.gesture.cli",
+    "gcs.vehicle_cli",
+    "gcs.relay",
+    "gcs.signing",
+    "gcs.sweep.cli",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -194,8 +194,10 @@ def test_fcu_killed_mid_flight_is_restarted_reloads_params_rejoins_and_crash_loo
             f"{bool(hb.base_mode & _M.MAV_MODE_FLAG_SAFETY_ARMED)} mode {hb.custom_mode}"
         )
         assert first.time_boot_ms / 1000.0 >= t_sim_kill - 0.5  # the same world, not a new one
-        # like an autopilot rebooting in flight: the hovering vehicle fell to the ground (home)
-        assert abs(pos.alt / 1000.0 - CMAC_HOME[2]) < 0.5 and abs(climb) < 0.2
+        # like an autopilot rebooting in flight: the hovering vehicle (10 m up) fell to the ground.
+        # The restarted EKF's AMSL altitude comes from GPS, whose vertical drift is 0.7 m (1 sigma,
+        # sim.sensors GpsConfig): 3 sigma still tells the ground from the hover height.
+        assert abs(pos.alt / 1000.0 - CMAC_HOME[2]) < 2.1 and abs(climb) < 0.2
         assert not hb.base_mode & _M.MAV_MODE_FLAG_SAFETY_ARMED  # a rebooted fcu starts disarmed
         assert hb.custom_mode == MODES["STABILIZE"]
         # the killed run's recording is kept; the restarted fcu records beside it

@@ -173,7 +173,7 @@ class ParameterStore:
             with contextlib.suppress(OSError):
                 tmp.unlink()
             raise ParamSaveError(f"cannot save parameters to {target}: {exc}") from None
-        _fsync_dir(target.parent)
+        fsync_dir(target.parent)
         _remove_stale_tmp(target)
 
     def load(self, path: str | os.PathLike[str]) -> list[str]:
@@ -190,8 +190,8 @@ class ParameterStore:
         return self.load_errors
 
 
-def _fsync_dir(folder: Path) -> None:
-    """Make the rename itself durable (power loss); not every filesystem allows it."""
+def fsync_dir(folder: Path) -> None:
+    """Make a rename in `folder` itself durable (power loss); not every filesystem allows it."""
     with contextlib.suppress(OSError):
         fd = os.open(folder, os.O_RDONLY)
         try:

@@ -47,6 +47,8 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from fcu.core.params import fsync_dir
+
 if TYPE_CHECKING:
     from fcu.core.sensors import SensorFrame
     from fcu.link.gcs import GcsEndpoint, Request
@@ -250,23 +252,14 @@ class SigningKeyFile:
             with contextlib.suppress(OSError):
                 tmp.unlink()
             raise
-        _fsync_dir(self.path.parent)
+        fsync_dir(self.path.parent)
 
     def remove(self) -> None:
         if self.path is None:
             return
         with contextlib.suppress(FileNotFoundError):
             self.path.unlink()
-        _fsync_dir(self.path.parent)
-
-
-def _fsync_dir(folder: Path) -> None:
-    with contextlib.suppress(OSError):
-        fd = os.open(folder, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        fsync_dir(self.path.parent)
 
 
 class SigningProtocol:

@@ -2,6 +2,11 @@
 
 Decoding goes through pymavlink (ardupilotmega dialect, which includes common); the JSON schema
 of a type is built from pymavlink's own field tables, so it matches what the decoder produces.
+The recorder's worker decodes every frame of a flight (tens of thousands per wall second at
+`--speed max`), so MAVLink 2 frames take a lean path: one `struct` unpack with the message's
+own pymavlink unpacker, field order and array lengths from pymavlink's tables, CRC by fastcrc;
+it yields exactly what the pymavlink path yields (tested over every message type), and any
+frame it does not take (MAVLink 1, unknown id, bad length or CRC) goes to pymavlink.
 Secrets are never decoded into a log: SETUP_SIGNING's `secret_key` (the MAVLink 2 signing key)
 comes out as null, whatever the frame holds (`REDACTED_FIELDS`).
 """
@@ -11,6 +16,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from fastcrc.crc16 import mcrf4xx
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 _INTEGER_TYPES = {
@@ -42,9 +48,61 @@ class FrameDecoder:
     def __init__(self) -> None:
         self._mav = mavlink.MAVLink(None)
         self._mav.robust_parsing = False
+        self._layouts: dict[int, _Layout | None] = {}
 
     def decode(self, raw: bytes) -> tuple[str, dict[str, Any]]:
         """Return (MSG_NAME, {"header": {...}, field: value, ...}) for one frame."""
+        fast = self._decode_lean(raw)
+        if fast is not None:
+            return fast
+        return self.decode_pymavlink(raw)
+
+    def _decode_lean(self, raw: bytes) -> tuple[str, dict[str, Any]] | None:
+        """The MAVLink 2 fast path; None for anything it leaves to pymavlink."""
+        n = len(raw)
+        if n < 12 or raw[0] != _MAGIC_V2 or raw[2] & ~_IFLAG_SIGNED:
+            return None
+        mlen = raw[1]
+        if n != _HEADER_V2 + mlen + 2 + (_SIGNATURE_LEN if raw[2] else 0):
+            return None
+        msgid = raw[7] | raw[8] << 8 | raw[9] << 16
+        layout = self._layouts.get(msgid, _UNBUILT)
+        if layout is _UNBUILT:
+            layout = self._layouts[msgid] = _Layout.build(msgid)
+        if layout is None:
+            return None
+        end = _HEADER_V2 + mlen
+        crc = raw[end] | raw[end + 1] << 8
+        if mcrf4xx(layout.crc_extra, mcrf4xx(raw[1:end])) != crc:
+            return None
+        payload = raw[_HEADER_V2:end]
+        if mlen < layout.size:
+            payload += bytes(layout.size - mlen)  # MAVLink 2 trims trailing zero bytes
+        elif mlen > layout.size:
+            payload = payload[: layout.size]
+        t = layout.unpack(payload)
+        fields: dict[str, Any] = {
+            "header": {"sysid": raw[5], "compid": raw[6], "seq": raw[4], "msgid": msgid}
+        }
+        for name, at, length, kind in layout.fields:
+            if kind == _SCALAR:
+                fields[name] = t[at]
+            elif kind == _REAL:
+                value = t[at]
+                fields[name] = value if value - value == 0.0 else None  # NaN/inf -> null
+            elif kind == _TEXT:
+                # as pymavlink's generated constructors: up to the first NUL, ASCII
+                fields[name] = t[at].split(b"\x00", 1)[0].decode("ascii", "replace")
+            elif kind == _INTS:
+                fields[name] = list(t[at : at + length])
+            elif kind == _REALS:
+                fields[name] = [v if v - v == 0.0 else None for v in t[at : at + length]]
+            else:
+                fields[name] = None  # redacted
+        return layout.name, fields
+
+    def decode_pymavlink(self, raw: bytes) -> tuple[str, dict[str, Any]]:
+        """The reference path: pymavlink's own decode of the frame (any version, any id)."""
         if len(raw) < 8 or raw[0] not in (mavlink.PROTOCOL_MARKER_V1, mavlink.PROTOCOL_MARKER_V2):
             raise FrameDecodeError(
                 f"not a MAVLink frame ({len(raw)} bytes, first byte {raw[:1].hex() or 'none'})"
@@ -79,6 +137,48 @@ class FrameDecoder:
                 ]
             fields[name] = value
         return kind, fields
+
+
+_MAGIC_V2 = mavlink.PROTOCOL_MARKER_V2
+_IFLAG_SIGNED = mavlink.MAVLINK_IFLAG_SIGNED
+_HEADER_V2 = 10
+_SIGNATURE_LEN = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN
+_SCALAR, _REAL, _TEXT, _INTS, _REALS, _REDACTED = range(6)
+_UNBUILT = object()
+
+
+class _Layout:
+    """How one message id's unpacked struct tuple maps to its fields (pymavlink's tables:
+    `orders` gives each declared field's wire position, `lengths` its item count)."""
+
+    __slots__ = ("crc_extra", "fields", "name", "size", "unpack")
+
+    def __init__(self, cls: type) -> None:
+        self.name = cls.msgname
+        self.unpack = cls.unpacker.unpack
+        self.size = cls.unpacker.size
+        self.crc_extra = bytes((cls.crc_extra,))
+        fields = []
+        for i, (fname, ctype) in enumerate(zip(cls.fieldnames, cls.fieldtypes, strict=True)):
+            wire = cls.orders[i]
+            at = sum(cls.lengths[:wire])
+            length = cls.lengths[wire]
+            real = ctype in ("float", "double")
+            if (self.name, fname) in REDACTED_FIELDS:
+                kind = _REDACTED
+            elif ctype == "char":
+                kind = _TEXT
+            elif length == 1:
+                kind = _REAL if real else _SCALAR
+            else:
+                kind = _REALS if real else _INTS
+            fields.append((fname, at, length, kind))
+        self.fields = tuple(fields)
+
+    @classmethod
+    def build(cls, msgid: int) -> _Layout | None:
+        msg_cls = mavlink.mavlink_map.get(msgid)
+        return None if msg_cls is None else cls(msg_cls)
 
 
 def _field_schema(ctype: str, length: int) -> dict[str, Any]:

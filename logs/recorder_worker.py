@@ -27,7 +27,6 @@ import time
 from logs.sink import DECODE_SHED_BYTES, OP_FLUSH, OP_STATS, RecordingSink
 
 _LEN = struct.Struct("<I")
-WORKER_NICENESS = 10
 
 
 class _FrameReader:
@@ -78,11 +77,6 @@ def main() -> int:
     # this process then finishes the file. Only SIGKILL stops it early (losing <= 1 s).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    # Below the flight loop in CPU priority: the sim and fcu alternate in lockstep and leave
-    # a core's worth of gaps that this worker fills; when it cannot keep up, the recorder
-    # sheds decoded JSON (never raw frames) instead of the flight slowing down.
-    with contextlib.suppress(OSError):
-        os.nice(WORKER_NICENESS)
     reader = _FrameReader(sys.stdin.fileno())
     first = reader.frames()
     while not first and not reader.eof:

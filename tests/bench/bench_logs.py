@@ -102,3 +102,53 @@ def test_recorder_cost_per_fcu_cycle_on_the_flight_thread(tmp_path):
         f"(incl. internals() and truth decode), worst cycle {worst_s * 1e3:.2f} ms; "
         f"shed {rec.stats['shed']}"
     )
+
+
+@pytest.mark.bench
+def test_frame_decode_lean_vs_pymavlink():
+    """The recorder worker decodes every frame to JSON: lean path vs pymavlink's decode, µs per
+    frame over the per-step HIL traffic and typical telemetry, interleaved, best of 5."""
+    from logs.mavlink_json import FrameDecoder
+
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    frames = [
+        bytes(m.pack(mav))
+        for m in (
+            mavlink.MAVLink_hil_sensor_message(
+                1,
+                0.1,
+                0.2,
+                -9.8,
+                0.01,
+                0.02,
+                0.03,
+                0.2,
+                0.0,
+                0.4,
+                1013.0,
+                0.0,
+                12.0,
+                25.0,
+                0x1FFF,
+                0,
+            ),
+            mavlink.MAVLink_hil_actuator_controls_message(123, [0.5] * 4 + [0.0] * 12, 1, 1),
+            mavlink.MAVLink_attitude_message(1, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6),
+            mavlink.MAVLink_global_position_int_message(1, 1, 2, 3, 4, 5, 6, 7, 8),
+            mavlink.MAVLink_statustext_message(6, b"EKF3 IMU0 is using GPS", 0, 0),
+        )
+    ]
+    decoder = FrameDecoder()
+    best = {"pymavlink": float("inf"), "lean": float("inf")}
+    reps = 4000
+    for _ in range(5):
+        for name, decode in (("pymavlink", decoder.decode_pymavlink), ("lean", decoder.decode)):
+            t0 = time.perf_counter()
+            for _ in range(reps):
+                for raw in frames:
+                    decode(raw)
+            best[name] = min(best[name], (time.perf_counter() - t0) / (reps * len(frames)) * 1e6)
+    print(
+        f"\nframe -> JSON-ready dict: pymavlink {best['pymavlink']:.2f} µs, lean "
+        f"{best['lean']:.2f} µs per frame ({best['pymavlink'] / best['lean']:.1f}x)"
+    )

@@ -28,7 +28,6 @@ from fcu.link.hil_codec import (
 )
 from fcu.link.transports import Received, TcpClientLink, new_codec
 
-_RECV_BYTES = 65536
 HIL_LOCKSTEP_FLAG = 1  # HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
 ARMED_MODE_FLAG = 128  # MAV_MODE_FLAG_SAFETY_ARMED
 _ZERO_CONTROLS = (0.0,) * 16
@@ -77,30 +76,16 @@ class HilClientLink(TcpClientLink):
             return False
 
     # -- receiving ---------------------------------------------------------------------------
-    def poll(self) -> list[Received]:
-        out: list[Received] = []
-        sock = self._sock
-        while sock is not None:
-            try:
-                data = sock.recv(_RECV_BYTES, socket.MSG_DONTWAIT)
-            except (BlockingIOError, InterruptedError):
-                return out
-            except OSError:
-                self.disconnect()
-                return out
-            if not data:
-                self.disconnect()
-                return out
-            self._feed(data, out)
-            if len(data) < _RECV_BYTES:
-                return out  # drained for now; the next poll reads what comes after
-        return out
+    # `TcpClientLink.poll` reads the socket and hands each read to `_consume` = `_feed` here.
 
     def feed(self, data: bytes) -> list[Received]:
         """Parse bytes from the sim as `poll` does (sans-I/O; tests and fuzzing)."""
         out: list[Received] = []
         self._feed(data, out)
         return out
+
+    def _consume(self, data: bytes, out: list[Received]) -> None:
+        self._feed(data, out)
 
     def _feed(self, data: bytes, out: list[Received]) -> None:
         remote = self.remote

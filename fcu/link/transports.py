@@ -373,9 +373,7 @@ class TcpClientLink(Link):
     def poll(self) -> list[Received]:
         out: list[Received] = []
         sock = self._sock
-        if sock is None:
-            return out
-        while True:
+        while sock is not None:
             try:
                 data = sock.recv(_RECV_BYTES, socket.MSG_DONTWAIT)
             except (BlockingIOError, InterruptedError):
@@ -386,7 +384,14 @@ class TcpClientLink(Link):
             if not data:
                 self.disconnect()
                 return out
-            self._parse(self.remote, data, out)
+            self._consume(data, out)
+            if len(data) < _RECV_BYTES:
+                return out  # drained for now; the next poll reads what comes after
+        return out
+
+    def _consume(self, data: bytes, out: list[Received]) -> None:
+        """Frames in bytes read from the stream (the HIL link overrides this with its fast path)."""
+        self._parse(self.remote, data, out)
 
     def send(self, msg: mavlink2.MAVLink_message, peer: Peer | None = None) -> None:
         sock = self._sock

@@ -217,19 +217,16 @@ def test_mavproxy_sets_up_signing_and_arms_while_forged_frames_are_refused(tmp_p
             fwd.replay(captured[-1])
             time.sleep(0.05)
         # Sim time passes (>= 3 health reports) while the signed peer keeps listening.
-        t0 = None
-        after: list = []
-        deadline = time.monotonic() + WALL_GUARD_S
-        while time.monotonic() < deadline:
-            msg = peer.recv_match(blocking=True, timeout=0.5)
-            if msg is None:
-                continue
-            after.append(msg)
+        first_ms: list[int] = []
+
+        def three_sim_seconds(msg) -> bool:
             t_ms = getattr(msg, "time_boot_ms", None)
-            if t_ms is not None:
-                t0 = t_ms if t0 is None else t0
-                if t_ms - t0 >= 3000:
-                    break
+            if t_ms is None:
+                return False
+            first_ms[:] = first_ms or [t_ms]
+            return t_ms - first_ms[0] >= 3000
+
+        after = read_until(peer, three_sim_seconds, "3 s of sim time", WALL_GUARD_S)
         heartbeats = [m for m in after if vehicle_heartbeat(m)]
         assert len(heartbeats) >= 3 and not any(is_armed(m) for m in heartbeats)
         unverified = [m.get_type() for m in after if not verified(m)]

@@ -117,6 +117,7 @@ class Autopilot:
         self._home_locked = False  # set by DO_SET_HOME (or a mission): arming keeps it
         self._next_home_update_us = 0
         self._disarm_timer_s = 0.0
+        self._thr_mix = cfg.thr_mix_min  # ArduCopter's throttle_rpy_mix, slewed each cycle
         self._imu_seen = self._baro_seen_us = self._mag_seen_us = -(10**12)
         self._pilot = PilotInput()
         self.ctx = ModeContext(cfg, self.pos_ctl, self.alt_ctl, self.estimator.state)
@@ -226,6 +227,18 @@ class Autopilot:
             use_euler, d = True, (sp.roll_rad, sp.pitch_rad, sp.yaw_rad, 0.0)
         else:
             use_euler, d = False, q_sp
+        # throttle-mix (AC_AttitudeControl_Multi): how far attitude may lift the collective
+        if not flying or ctx.landed:
+            mix_want = cfg.thr_mix_min
+        elif self._mode.has_manual_throttle:
+            mix_want = cfg.thr_mix_man
+        else:
+            mix_want = cfg.thr_mix_max
+        thr_mix = self._thr_mix
+        if thr_mix < mix_want:  # up quickly (0.1 -> 0.9 in 0.4 s), down slowly (in 1.6 s)
+            thr_mix = self._thr_mix = min(mix_want, thr_mix + 2.0 * dt)
+        elif thr_mix > mix_want:
+            thr_mix = self._thr_mix = max(mix_want, thr_mix - 0.5 * dt)
         arrays = self._inner_arrays
         if arrays[5] is not self.mixer.m:  # the mixer is rebuilt on a FRAME_TYPE change
             arrays = self._inner_arrays = self._collect_inner_arrays()
@@ -235,7 +248,7 @@ class Autopilot:
             att_a, r_pid, p_pid, y_pid, torque, mix_m, mot_o, q[0], q[1], q[2], q[3], use_euler,
             d[0], d[1], d[2], d[3], sp.yaw_rate_rad_s, w[0], w[1], w[2], dt, sp.throttle,
             self.armed, flying, not flying or ctx.landed, land_d, self.alt_ctl.throttle_hover,
-            acc[0], acc[1], acc[2], nav.vel_ned_m_s[2],
+            acc[0], acc[1], acc[2], nav.vel_ned_m_s[2], thr_mix,
         )  # fmt: skip
         cmds = (c0, c1, c2, c3)
         ctx.limit_lower = lim_lo != 0.0

@@ -90,6 +90,9 @@ class FcuConfig:
     fs_thr_enable: int
     mis_restart: bool
     yaw_slew_rad_s: float
+    thr_mix_min: float  # ATC_THR_MIX_*: share of hover the mixer may lift the collective towards
+    thr_mix_max: float
+    thr_mix_man: float
 
     @classmethod
     def from_params(cls, p: ParameterStore, frame: str | None = None) -> FcuConfig:
@@ -236,4 +239,7 @@ class FcuConfig:
             fs_thr_enable=int(g("FS_THR_ENABLE")),
             mis_restart=bool(g("MIS_RESTART")),
             yaw_slew_rad_s=g("ATC_SLEW_YAW") * CDEG,
+            thr_mix_min=g("ATC_THR_MIX_MIN"),
+            thr_mix_max=g("ATC_THR_MIX_MAX"),
+            thr_mix_man=g("ATC_THR_MIX_MAN"),
         )

@@ -179,6 +179,9 @@ PARAM_DEFS: tuple[ParamDef, ...] = (
     ParamDef("MIS_RESTART", I8, 0, 0, 1, "", "AUTO: 0 resume mission, 1 restart from start"),
     ParamDef("ATC_SLEW_YAW", F, 6000.0, 500.0, 18000.0, "cdeg/s", "AUTO/GUIDED yaw slew rate"),
     ParamDef("GCS_PID_MASK", I16, 0, 0, 15, "", "PID_TUNING axes: 1 roll 2 pitch 4 yaw 8 accel z"),
+    ParamDef("ATC_THR_MIX_MIN", F, 0.1, 0.1, 0.25, "", "throttle-mix landed: attitude may lift"),
+    ParamDef("ATC_THR_MIX_MAX", F, 0.5, 0.5, 0.9, "", "throttle-mix in auto-throttle flight"),
+    ParamDef("ATC_THR_MIX_MAN", F, 0.1, 0.1, 0.9, "", "throttle-mix in manual-throttle flight"),
 )
 
 PARAM_INDEX: dict[str, int] = {d.name: i for i, d in enumerate(PARAM_DEFS)}

@@ -176,3 +176,23 @@ def test_x_frame_x500_takes_off_and_holds_altitude():
     loop.run(5.0, lambda lp: alts.append(lp.alt_m))
     print(f"x500 hold: {min(alts):.2f}..{max(alts):.2f} m")
     assert min(alts) > 4.25 and max(alts) < 5.75, (min(alts), max(alts))
+
+
+def test_a_saturated_roll_loop_does_not_make_the_vehicle_climb_away():
+    """ATC_RAT_RLL_P = 2 on the "+" airframe drives the roll rate loop bang-bang while the
+    altitude loop asks for little thrust. The mixer may lift the collective for roll only to
+    ArduCopter's throttle_avg_max (ATC_THR_MIX_MAX), so the height holds. Without that cap the
+    vehicle rose to 160 m in 14 s (found by a gain sweep)."""
+    from fcu.core import ParameterStore
+
+    params = ParameterStore()
+    params.set("ATC_RAT_RLL_P", 2.0, save=False)
+    loop = Loop(params=params)
+    loop.wait_ready()
+    loop.ap.set_mode(CopterMode.GUIDED)
+    assert loop.ap.arm() is CommandResult.ACCEPTED
+    assert loop.ap.takeoff(5.0) is CommandResult.ACCEPTED
+    alts = []
+    loop.run(14.0, lambda lp: alts.append(lp.alt_m))
+    assert max(alts) < 6.5, max(alts)
+    assert abs(alts[-1] - 5.0) < 0.3, alts[-1]

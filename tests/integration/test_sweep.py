@@ -111,11 +111,14 @@ def test_ray_tasks_give_the_serial_metrics_bit_for_bit(gust_spec, serial, ray_se
 
 
 def test_hopeless_roll_rate_damping_crashes():
+    """D = 0.5 turns sensor noise into bang-bang motor commands. The mixer keeps the average
+    thrust fraction, but rotors that cannot follow lose thrust (T ~ omega^2): it falls."""
     spec = parse_spec(GUST.replace("[grid]\ngust_e_m_s = [0.0, 10.0]", "ATC_RAT_RLL_D = 0.5"))
     r = run_flight(spec.runs()[0])
     print(r.metrics)
-    assert r.metrics["crash"] is True and "tilt" in r.metrics["crash_reason"]
-    assert r.metrics["max_tilt_deg"] > 60.0
+    assert r.metrics["crash"] is True
+    assert "tilt" in r.metrics["crash_reason"] or "impact" in r.metrics["crash_reason"]
+    assert r.metrics["max_tilt_deg"] > 60.0 or r.metrics["max_speed_m_s"] > 5.0
     assert r.metrics["flight_time_s"] < 7.5  # the run stops at the crash
 
 

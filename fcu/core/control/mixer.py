@@ -7,9 +7,15 @@ Factors are normalised like ArduCopter: the largest roll/pitch factor is 0.5, ya
 (CCW motors +: a CCW prop's reaction torque yaws the body clockwise = positive FRD yaw).
 
 Saturation priority (ArduCopter output_armed_stabilizing, simplified):
- 1. roll/pitch are scaled down only if their spread alone exceeds the 0..1 range;
- 2. the collective moves (kept inside the headroom roll/pitch need) -> throttle limit flags;
+ 1. roll/pitch are scaled down if their spread alone exceeds the 0..1 range, or if the motor
+    they push lowest would need the collective raised above `throttle_avg_max`;
+ 2. the collective moves (kept inside the headroom roll/pitch need, raised at most to
+    `throttle_avg_max`) -> throttle limit flags;
  3. yaw gets whatever headroom is left and gives way first.
+`throttle_avg_max` is ArduCopter's cap on how far attitude control may lift the average thrust
+above what the altitude loop asked for: the throttle blended towards hover by the throttle-mix
+ratio (ATC_THR_MIX_*; see `throttle_avg_max`). Without it a saturated roll oscillation at zero
+throttle lifts the collective to fit, and the vehicle climbs away.
 `saturated` per axis is fed back to the rate PIDs (integrator may only shrink).
 """
 
@@ -75,14 +81,28 @@ MIX_SIZE = 21
 
 
 @njit(cache=True)
-def mixer_step(m: np.ndarray, roll: float, pitch: float, yaw: float, throttle: float) -> None:
+def throttle_avg_max(throttle: float, throttle_hover: float, mix: float) -> float:
+    """Highest average thrust attitude control may ask for (AC_AttitudeControl_Multi).
+
+    The collective in, or that collective blended towards hover by the throttle-mix ratio `mix`
+    (0.1 landed .. 0.5 auto .. 0.9 attitude first), whichever is higher; all thrust fractions.
+    """
+    blend = throttle * max(0.0, 1.0 - mix) + throttle_hover * mix
+    return throttle if throttle > blend else blend
+
+
+@njit(cache=True)
+def mixer_step(m: np.ndarray, roll: float, pitch: float, yaw: float, throttle: float,
+               thr_avg_max: float) -> None:  # fmt: skip
     """Mix normalised torques (±1) and collective (0..1) into `m` (layout above) in place.
 
-    Non-finite input leaves the last result untouched.
+    `thr_avg_max` (0..1, see `throttle_avg_max`) caps how far the collective is raised so that
+    roll/pitch fit; 1 leaves only the 0..1 range. Non-finite input leaves the last result
+    untouched.
     """
     if not (
         math.isfinite(roll) and math.isfinite(pitch) and math.isfinite(yaw)
-        and math.isfinite(throttle)
+        and math.isfinite(throttle) and math.isfinite(thr_avg_max)
     ):  # fmt: skip
         return
     limit_rp = limit_yaw = limit_lo = limit_hi = False
@@ -100,6 +120,13 @@ def mixer_step(m: np.ndarray, roll: float, pitch: float, yaw: float, throttle: f
     spread = rp_hi - rp_lo
     if spread > 1.0:
         scale = 1.0 / spread
+        rp0, rp1, rp2, rp3 = rp0 * scale, rp1 * scale, rp2 * scale, rp3 * scale
+        rp_hi *= scale
+        rp_lo *= scale
+        limit_rp = True
+    avg_max = min(max(thr_avg_max, thr), 1.0)
+    if rp_lo < 0.0 and avg_max < -rp_lo:  # lifting the collective this far is not allowed
+        scale = avg_max / -rp_lo
         rp0, rp1, rp2, rp3 = rp0 * scale, rp1 * scale, rp2 * scale, rp3 * scale
         rp_hi *= scale
         rp_lo *= scale
@@ -166,7 +193,10 @@ class Mixer:
                                      bool(v[LIM_HI]))  # fmt: skip
         return self._last
 
-    def mix(self, roll: float, pitch: float, yaw: float, throttle: float) -> MixerOutput:
-        """Mix normalised torques (±1) and collective (0..1 thrust fraction)."""
-        mixer_step(self.m, float(roll), float(pitch), float(yaw), float(throttle))
+    def mix(self, roll: float, pitch: float, yaw: float, throttle: float,
+            throttle_avg_max: float = 1.0) -> MixerOutput:  # fmt: skip
+        """Mix normalised torques (±1) and collective (0..1 thrust fraction); the collective is
+        raised for roll/pitch at most to `throttle_avg_max` (1 = only the 0..1 range)."""
+        mixer_step(self.m, float(roll), float(pitch), float(yaw), float(throttle),
+                   float(throttle_avg_max))  # fmt: skip
         return self.last

@@ -70,3 +70,34 @@ def test_nan_input_returns_previous_mix():
 def test_unknown_frame_is_a_clear_error():
     with pytest.raises(ValueError, match="unknown frame"):
         Mixer("H")
+
+
+@pytest.mark.parametrize("frame", ["X", "+"])
+def test_saturated_roll_at_zero_throttle_does_not_lift_the_average_thrust_above_the_cap(frame):
+    """A bang-bang roll demand with the altitude loop asking for 0 thrust (seen on "+" with
+    ATC_RAT_RLL_P >= 1): the collective may rise only to ArduCopter's throttle_avg_max, not to
+    whatever roll needs, or the vehicle climbs away."""
+    from fcu.core.control.mixer import throttle_avg_max
+
+    hover = 0.35
+    cap = throttle_avg_max(0.0, hover, 0.5)
+    assert cap == pytest.approx(0.175)
+    m = Mixer(frame)
+    means = []
+    for k in range(40):
+        res = m.mix(1.0 if k % 2 else -1.0, 0.0, 0.0, 0.0, cap)
+        means.append(sum(res.thrust_norm) / 4)
+        assert res.limit_roll_pitch
+    assert max(means) == pytest.approx(cap)  # the cap, and no more
+    assert cap < hover
+    # without the cap (1.0) the same demand lifts the collective to 0.5: above hover
+    uncapped = Mixer(frame).mix(1.0, 0.0, 0.0, 0.0, 1.0)
+    assert sum(uncapped.thrust_norm) / 4 > hover
+
+
+def test_throttle_avg_max_blends_towards_hover_and_never_below_the_throttle_in():
+    from fcu.core.control.mixer import throttle_avg_max
+
+    assert throttle_avg_max(0.2, 0.4, 0.5) == pytest.approx(0.3)
+    assert throttle_avg_max(0.6, 0.4, 0.5) == pytest.approx(0.6)  # above hover: the input
+    assert throttle_avg_max(0.0, 0.4, 0.1) == pytest.approx(0.04)

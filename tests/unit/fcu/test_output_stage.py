@@ -7,6 +7,7 @@ import pytest
 
 from fcu.core import ParameterStore
 from fcu.core.autopilot import Autopilot
+from fcu.core.control.mixer import throttle_avg_max
 from fcu.core.control.output_stage import output_stage
 from fcu.core.geometry import quat_from_euler
 
@@ -35,12 +36,13 @@ def test_output_stage_matches_the_classes_step_by_step(seed):
         armed = k > 20
         flying = armed and k % 200 > 10
         relax = not flying or k % 97 == 0
+        mix_ratio = (0.1, 0.5, 0.9)[k % 3]
         # the fused kernel
         r_pid, p_pid, y_pid = a_rate.pid_arrays
         out = output_stage(
             a_att.a, r_pid, p_pid, y_pid, a_rate.torque, a_mix.m, a_mot.o, *q, True,
             *euler_sp, 0.0, yaw_ff, *omega, dt, throttle, armed, flying, relax, a_land.d, hover,
-            *accel, vel_d,
+            *accel, vel_d, mix_ratio,
         )  # fmt: skip
         # the classes, in the order the Autopilot used to call them
         rate_sp = b_att.update(q, quat_from_euler(*euler_sp), yaw_ff)
@@ -49,7 +51,8 @@ def test_output_stage_matches_the_classes_step_by_step(seed):
             b_rate.relax_integrators()
         rp_sat = last.limit_roll_pitch or last.limit_throttle_upper
         torque = b_rate.update(omega, rate_sp, dt, saturated=(rp_sat, rp_sat, last.limit_yaw))
-        mix = b_mix.mix(*torque, throttle if flying else 0.0)
+        thr = throttle if flying else 0.0
+        mix = b_mix.mix(*torque, thr, throttle_avg_max(thr, hover, mix_ratio))
         cmds = b_mot.output(mix.thrust_norm, armed=armed, want_flight=flying, dt_s=dt)
         landed = b_land.update(
             armed=armed, throttle=throttle if flying else 0.0, throttle_hover=hover,
@@ -70,7 +73,7 @@ def test_output_stage_with_a_quaternion_setpoint_holds_a_level_hover():
         out = output_stage(
             att.a, r_pid, p_pid, y_pid, rate.torque, mix.m, mot.o, 1.0, 0.0, 0.0, 0.0, False,
             1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0025, alt.throttle_hover, True, True, False,
-            land.d, alt.throttle_hover, 0.0, 0.0, 0.0, 0.0,
+            land.d, alt.throttle_hover, 0.0, 0.0, 0.0, 0.0, 0.5,
         )  # fmt: skip
     cmds = out[:4]
     assert max(cmds) - min(cmds) < 1e-12 and 0.2 < cmds[0] < 0.8

@@ -387,22 +387,32 @@ class SensorSuite:
                 buf = self._pack_truth(state)
         if type(time_us) is not int:
             time_us = int(time_us)
-        flags, ax, ay, az, gx, gy, gz = _sample_kernel(buf, time_us, self._f, self._ist, self._hist)
+        flags, accel, gyro = _sample_kernel(buf, time_us, self._f, self._ist, self._hist)
+        r = _new(SensorReadings)
         if flags & _F_IMU:
-            self._imu = _imu_reading((ax, ay, az), (gx, gy, gz))
+            imu = _new(ImuReading)
+            _set_accel(imu, accel)
+            _set_gyro(imu, gyro)
+            self._imu = imu
+            _set_imu_up(r, True)
+        else:
+            imu = self._imu
+            _set_imu_up(r, False)
         if flags & _F_SLOW:
             self._slow_sensors(flags, time_us)
-        return _readings(
-            time_us,
-            self._imu,
-            self._baro,
-            self._mag,
-            self._gps,
-            flags & _F_IMU != 0,
-            flags & _F_BARO != 0,
-            flags & _F_MAG != 0,
-            flags & _F_GPS != 0,
-        )
+            _set_baro_up(r, flags & _F_BARO != 0)
+            _set_mag_up(r, flags & _F_MAG != 0)
+            _set_gps_up(r, flags & _F_GPS != 0)
+        else:
+            _set_baro_up(r, False)
+            _set_mag_up(r, False)
+            _set_gps_up(r, False)
+        _set_time_us(r, time_us)
+        _set_imu(r, imu)
+        _set_baro(r, self._baro)
+        _set_mag(r, self._mag)
+        _set_gps(r, self._gps)
+        return r
 
     def _pack_truth(self, state: VehicleState) -> np.ndarray:
         """The fields the sensors read, copied into the V_* layout (any VehicleState-like)."""
@@ -420,9 +430,15 @@ class SensorSuite:
         if flags & (_F_BARO | _F_MAG | _F_GPS):
             o = self._out.tolist()
             if flags & _F_BARO:
-                self._baro = BaroReading(o[_O_PRESSURE], o[_O_BARO_ALT], o[_O_TEMP])
+                baro = _new(BaroReading)
+                _set_pressure(baro, o[_O_PRESSURE])
+                _set_pressure_alt(baro, o[_O_BARO_ALT])
+                _set_temperature(baro, o[_O_TEMP])
+                self._baro = baro
             if flags & _F_MAG:
-                self._mag = MagReading((o[_O_MAG], o[_O_MAG + 1], o[_O_MAG + 2]))
+                mag = _new(MagReading)
+                _set_field(mag, (o[_O_MAG], o[_O_MAG + 1], o[_O_MAG + 2]))
+                self._mag = mag
             if flags & _F_GPS:
                 self._gps = self._gps_reading(o, time_us)
         if flags & _F_REFILL:
@@ -554,9 +570,10 @@ def _sample_kernel(truth, time_us, f, ist, hist):
     """One `SensorSuite.sample`: schedules, latency ring, IMU and the due slower sensors.
 
     `truth`: the V_* vector (layout.N_VIEW); `f`: config | float state | out | normals (the
-    _F_* sections). Returns (flags, accel x y z, gyro x y z); the baro / mag / GPS numbers go
-    to `out` (see the _O_* indices). Normals are taken from ist[_I_NORMAL_POS] on; the
-    _F_REFILL flag asks for a new block.
+    _F_* sections). Returns (flags, (accel x, y, z), (gyro x, y, z)); the baro / mag / GPS numbers
+    go to `out` (see the _O_* indices). Normals are taken from ist[_I_NORMAL_POS] on; the
+    _F_REFILL flag asks for a new block. The IMU triples come back as tuples (the reading's
+    own fields, boxed once by numba).
     """
     cfg = f[_F_CFG : _F_CFG + _C_N]
     st = f[_F_ST : _F_ST + _S_N]
@@ -699,7 +716,7 @@ def _sample_kernel(truth, time_us, f, ist, hist):
     ist[_I_NORMAL_POS] = pos
     if pos + _NORMALS_PER_CALL_MAX > normals.shape[0]:
         flags |= _F_REFILL
-    return flags, ax, ay, az, gx, gy, gz
+    return flags, (ax, ay, az), (gx, gy, gz)
 
 
 def rotate_world_to_body(q_wxyz: np.ndarray, v_world: np.ndarray) -> np.ndarray:
@@ -715,11 +732,16 @@ def rotate_world_to_body(q_wxyz: np.ndarray, v_world: np.ndarray) -> np.ndarray:
     )
 
 
-# Fast constructors of the two readings built on every sample (400 Hz per vehicle): the same
-# objects as `ImuReading(...)` / `SensorReadings(...)`, with the frozen slots set directly
-# instead of through the generated `object.__setattr__` calls.
+# Fast construction of the readings built at the sensor rates (400 Hz per vehicle for the IMU,
+# in `SensorSuite.sample` and `_slow_sensors`): the same objects as `ImuReading(...)`,
+# `SensorReadings(...)`, ..., with the frozen slots set directly instead of through the
+# generated `object.__setattr__` calls.
 _new = object.__new__
 _set_accel, _set_gyro = (getattr(ImuReading, n).__set__ for n in ImuReading.__dataclass_fields__)
+_set_pressure, _set_pressure_alt, _set_temperature = (
+    getattr(BaroReading, n).__set__ for n in BaroReading.__dataclass_fields__
+)
+(_set_field,) = (getattr(MagReading, n).__set__ for n in MagReading.__dataclass_fields__)
 (
     _set_time_us,
     _set_imu,
@@ -731,27 +753,6 @@ _set_accel, _set_gyro = (getattr(ImuReading, n).__set__ for n in ImuReading.__da
     _set_mag_up,
     _set_gps_up,
 ) = (getattr(SensorReadings, n).__set__ for n in SensorReadings.__dataclass_fields__)
-
-
-def _imu_reading(accel: tuple, gyro: tuple) -> ImuReading:
-    r = _new(ImuReading)
-    _set_accel(r, accel)
-    _set_gyro(r, gyro)
-    return r
-
-
-def _readings(time_us, imu, baro, mag, gps, imu_up, baro_up, mag_up, gps_up) -> SensorReadings:
-    r = _new(SensorReadings)
-    _set_time_us(r, time_us)
-    _set_imu(r, imu)
-    _set_baro(r, baro)
-    _set_mag(r, mag)
-    _set_gps(r, gps)
-    _set_imu_up(r, imu_up)
-    _set_baro_up(r, baro_up)
-    _set_mag_up(r, mag_up)
-    _set_gps_up(r, gps_up)
-    return r
 
 
 _FIELD_CACHE: dict[tuple[float, float, float, float], np.ndarray] = {}

@@ -201,7 +201,6 @@ class SimWorld:
         if self.spawn_motors_stopped:
             model.reset(self.spawn_alt_m, motor_omega_rad_s=(0.0, 0.0, 0.0, 0.0))
         self._fast = all(hasattr(model, n) for n in ("advance_fast", "view", "outputs_into"))
-        self._cmd_buf = np.zeros(4)
         self._view = model.view() if self._fast else None
         self._state = self._view if self._fast else model.state()
         self.apply_all_params()
@@ -234,16 +233,10 @@ class SimWorld:
         """
         dt_s = self.step_us * 1e-6
         if self._fast:
-            cmd = self._cmd_buf
-            try:
-                cmd[:] = motor_cmd_norm
-            except (TypeError, ValueError) as exc:
-                raise ValueError(
-                    f"motor_cmd_norm must be 4 numbers, got {motor_cmd_norm!r}"
-                ) from exc
             view = self._view
             buf = view.buf
-            self.model.advance_fast(cmd, dt_s, buf)
+            # any 4 numbers: the model checks them (ValueError "4 numbers" / "finite")
+            self.model.advance_fast(motor_cmd_norm, dt_s, buf)
             self.steps += 1
             diverged, current_a, voltage_v = _view_health(buf, _RATE_LIMIT_SQ)
             if not diverged:

@@ -7,7 +7,11 @@ kernel `step(x, u, dt_s, p, noise) -> x_new` with `build_params`; `linearize_hov
 `impulse_response_comparison` and `render_impulse_comparison` (the paper's sec. 1 check).
 """
 
-from sim.physics.airframe import (
+from sim.physics.kernel_cache import drop_stale_kernel_caches
+
+drop_stale_kernel_caches()  # before any kernel module loads its numba cache
+
+from sim.physics.airframe import (  # noqa: E402
     Airframe,
     AirframeError,
     BatteryParams,
@@ -16,18 +20,18 @@ from sim.physics.airframe import (
     list_airframes,
     load_airframe,
 )
-from sim.physics.dynamics import advance_n, outputs, step
-from sim.physics.environment import EnvironmentConfig, Gust, WindConfig, isa_density_kg_m3
-from sim.physics.linearize import (
+from sim.physics.dynamics import advance_n, outputs, step  # noqa: E402
+from sim.physics.environment import EnvironmentConfig, Gust, WindConfig, isa_density_kg_m3  # noqa: E402
+from sim.physics.linearize import (  # noqa: E402
     ImpulseComparison,
     impulse_response_comparison,
     linearize_hover,
     render_impulse_comparison,
 )
-from sim.physics.params import build_params
-from sim.physics.state import VehicleState
-from sim.physics.vehicle import VehicleModel
-from sim.physics.view import VehicleView
+from sim.physics.params import build_params  # noqa: E402
+from sim.physics.state import VehicleState  # noqa: E402
+from sim.physics.vehicle import VehicleModel  # noqa: E402
+from sim.physics.view import VehicleView  # noqa: E402
 
 __all__ = [
     "Airframe",

@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 from sim.physics import layout as L
 from sim.physics.rotor_aero import rotor_constants, rotor_loads_with
@@ -172,7 +172,7 @@ def derivative(x, u, p, dx, y) -> None:
     i_av = p[L.P_I_AVIONICS]
     k_e = p[L.P_KE]
     r_m = p[L.P_RM]
-    inv_rm = 1.0 / r_m
+    inv_rm = p[L.P_INV_RM]
     l_m = p[L.P_LM]
     fric = p[L.P_FRICTION]
     dc = p[L.P_MOTOR_MODEL] < 0.5
@@ -219,7 +219,7 @@ def derivative(x, u, p, dx, y) -> None:
     mz = 0.0
     h = p[L.P_ROTOR_H]
     j_r = p[L.P_JR]
-    inv_jr = 1.0 / j_r
+    inv_jr = p[L.P_INV_JR]
     vrs_on = p[L.P_VRS_LOSS] > 0.0 or p[L.P_VRS_NOISE] > 0.0
     ge_on = p[L.P_GE] > 0.5 and p[L.P_GROUND] > 0.5
     omega_r = 0.0
@@ -303,7 +303,7 @@ def derivative(x, u, p, dx, y) -> None:
     mz += p[L.P_DIST_M + 2]
 
     # ---- Newton: world acceleration ----------------------------------------------------
-    inv_m = 1.0 / m
+    inv_m = p[L.P_INV_MASS]
     acc_n = (r00 * fx + r01 * fy + r02 * fz) * inv_m
     acc_e = (r10 * fx + r11 * fy + r12 * fz) * inv_m
     acc_d = (r20 * fx + r21 * fy + r22 * fz) * inv_m + g
@@ -316,9 +316,12 @@ def derivative(x, u, p, dx, y) -> None:
     gx = wq * lz - wr * ly
     gy = wr * lx - wp * lz
     gz = wp * ly - wq * lx
-    dwp = (mx - gx) / ixx
-    dwq = (my - gy) / iyy
-    dwr = (mz - gz) / izz
+    inv_ixx = p[L.P_INV_IXX]
+    inv_iyy = p[L.P_INV_IYY]
+    inv_izz = p[L.P_INV_IZZ]
+    dwp = (mx - gx) * inv_ixx
+    dwq = (my - gy) * inv_iyy
+    dwr = (mz - gz) * inv_izz
 
     ground_n = 0.0
     rig = int(p[L.P_RIG_AXIS])
@@ -327,9 +330,9 @@ def derivative(x, u, p, dx, y) -> None:
         acc_e = 0.0
         acc_d = 0.0
         # the rig holds the other two axes: only the free axis' own moment acts on it
-        dwp = mx / ixx if rig == 0 else 0.0
-        dwq = my / iyy if rig == 1 else 0.0
-        dwr = mz / izz if rig == 2 else 0.0
+        dwp = mx * inv_ixx if rig == 0 else 0.0
+        dwq = my * inv_iyy if rig == 1 else 0.0
+        dwr = mz * inv_izz if rig == 2 else 0.0
     elif x[L.X_CONTACT] > 0.5 and p[L.P_GROUND] > 0.5 and acc_d > 0.0:
         ground_n = m * acc_d
         acc_d = 0.0
@@ -385,8 +388,11 @@ def derivative(x, u, p, dx, y) -> None:
 
 
 @njit(cache=True)
-def _post_step(x, x_prev_contact: float, dt: float, p, noise) -> None:
-    """Once-per-step updates outside RK4: renormalise, clamp, noise filters, ground contact."""
+def _post_step(x, x_prev_contact: float, dt: float, p, noise, a_v: float, b_v: float) -> None:
+    """Once-per-step updates outside RK4: renormalise, clamp, noise filters, ground contact.
+
+    (a_v, b_v) = `vrs_filter_coefficients(dt, p)`, computed once per call by the callers.
+    """
     n = 0.0
     for k in range(4):
         n += x[L.X_QUAT + k] * x[L.X_QUAT + k]
@@ -431,8 +437,6 @@ def _post_step(x, x_prev_contact: float, dt: float, p, noise) -> None:
         x[L.X_TURB_WIND + 2] = 0.0
 
     # vortex-ring fluctuation: unit-variance AR(1) per rotor
-    a_v = math.exp(-dt / p[L.P_VRS_TAU])
-    b_v = math.sqrt(1.0 - a_v * a_v)
     for i in range(4):
         x[L.X_VRS + i] = a_v * x[L.X_VRS + i] + b_v * noise[L.NOISE_VRS + i]
 
@@ -457,6 +461,14 @@ def _post_step(x, x_prev_contact: float, dt: float, p, noise) -> None:
 
 
 @njit(cache=True)
+def vrs_filter_coefficients(dt: float, p):
+    """(a, b) of the exact AR(1) discretisation of the unit-variance VRS fluctuation over dt:
+    x' = a x + b n, a = exp(-dt / tau), b = sqrt(1 - a^2)."""
+    a_v = math.exp(-dt / p[L.P_VRS_TAU])
+    return a_v, math.sqrt(1.0 - a_v * a_v)
+
+
+@njit(cache=True)
 def _level_keep_yaw(x) -> None:
     """Set roll = pitch = 0 keeping the heading, and zero the roll and pitch rates."""
     qw = x[L.X_QUAT]
@@ -473,18 +485,9 @@ def _level_keep_yaw(x) -> None:
 
 
 @njit(cache=True)
-def step_into(x, u, dt, p, noise, work) -> None:
-    """Advance x in place by one RK4 step of dt seconds (motor command u held). Pure.
-
-    `noise`: N_NOISE standard-normal draws for this step. `work`: scratch array of shape
-    (6, N_WORK) (k1..k4, stage state, outputs) reused across steps.
-    """
-    k1 = work[0]
-    k2 = work[1]
-    k3 = work[2]
-    k4 = work[3]
-    xs = work[4]
-    y = work[5]
+def _step_rows(x, u, dt, p, noise, k1, k2, k3, k4, xs, y, a_v, b_v) -> None:
+    """One RK4 step of x in place with the scratch vectors given one by one (see step_into);
+    (a_v, b_v) = `vrs_filter_coefficients(dt, p)`."""
     n = L.N_INTEGRATED
     t0 = x[L.X_TIME]
     derivative(x, u, p, k1, y)
@@ -504,7 +507,18 @@ def step_into(x, u, dt, p, noise, work) -> None:
     for k in range(n):
         x[k] += dt / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k])
     x[L.X_TIME] = t0 + dt
-    _post_step(x, x[L.X_CONTACT], dt, p, noise)
+    _post_step(x, x[L.X_CONTACT], dt, p, noise, a_v, b_v)
+
+
+@njit(cache=True)
+def step_into(x, u, dt, p, noise, work) -> None:
+    """Advance x in place by one RK4 step of dt seconds (motor command u held). Pure.
+
+    `noise`: N_NOISE standard-normal draws for this step. `work`: scratch array of shape
+    (6, N_WORK) (k1..k4, stage state, outputs) reused across steps.
+    """
+    a_v, b_v = vrs_filter_coefficients(dt, p)
+    _step_rows(x, u, dt, p, noise, work[0], work[1], work[2], work[3], work[4], work[5], a_v, b_v)
 
 
 @njit(cache=True)
@@ -538,36 +552,19 @@ def outputs(x, u, p):
     return y
 
 
-# ---- fast path: in-place lockstep step + view accessor (no allocations per call) ----------
-@njit(cache=True)
-def load_command(src, u) -> bool:
-    """Copy 4 ESC commands src -> u clipped to [0, 1] (as `np.clip`); False if one is not finite.
+# ---- fast path: the model memory (layout.M_*), one numba call per advance --------------------
+ADVANCE_OK = 1  # integrated (and the view filled)
+ADVANCE_REFUSED = 0  # a command was not finite: nothing done
+ADVANCE_NEED_NOISE = 2  # the shared noise block has too few rows left: nothing done
 
-    On False, u is left untouched. Clipping keeps -0.0 as -0.0, like `np.clip`, so the fast
-    path sees exactly the command the snapshot path sees.
-    """
-    for i in range(4):
-        if not math.isfinite(src[i]):
-            return False
-    for i in range(4):
-        c = src[i]
-        if c < 0.0:
-            c = 0.0
-        elif c > 1.0:
-            c = 1.0
-        u[i] = c
-    return True
+_MEM = types.float64[:, ::1]
+_VEC = types.float64[::1]
+_F8 = types.float64
 
 
 @njit(cache=True)
-def view_into(x, u, p, work, v) -> None:
-    """Fill the view vector v (N_VIEW, see layout) from state x under command u. Pure.
-
-    Evaluates the diagnostics exactly as `outputs` does (one derivative call on a zeroed
-    output row of `work`), so v holds bit for bit the numbers of a `VehicleState` snapshot.
-    """
-    dx = work[0]
-    y = work[5]
+def _view_rows(x, u, p, dx, y, v) -> None:
+    """Fill the view vector v from x under u (one derivative on a zeroed output row y)."""
     for k in range(L.N_OUT):
         y[k] = 0.0
     derivative(x, u, p, dx, y)
@@ -595,36 +592,74 @@ def view_into(x, u, p, work, v) -> None:
 
 
 @njit(cache=True)
-def advance_view_into(x, src, u, dt_s, n_steps, p, noise, row0, work, v, fill_view):
-    """The lockstep step in one call: load the command, n RK4 steps in place, fill the view.
+def view_into(x, u, p, work, v) -> None:
+    """Fill the view vector v (N_VIEW, see layout) from state x under command u. Pure.
 
-    `src`: the caller's 4 commands (copied, clipped, into u; nothing done if one is not
-    finite). `noise`: standard normals, rows row0 .. row0 + n_steps - 1 are used (one per
-    sub-step); `work`: (6, N_WORK) scratch; `v`: N_VIEW output, written only when
-    `fill_view`. Same arithmetic as `advance_n` + `outputs`, so the trajectory is bit-identical
-    to the snapshot path. Returns (ok, time_s, battery_v, battery_a, soc, on_ground): ok is
-    False for a non-finite command; the rest are v's scalars as Python numbers for the
-    snapshot (meaningful only when `fill_view`).
+    Evaluates the diagnostics exactly as `outputs` does (one derivative call on a zeroed
+    output row of `work`), so v holds bit for bit the numbers of a `VehicleState` snapshot.
     """
-    if not load_command(src, u):
-        return False, 0.0, 0.0, 0.0, 0.0, False
-    for k in range(n_steps):
-        step_into(x, u, dt_s, p, noise[row0 + k], work)
-    if fill_view:
-        view_into(x, u, p, work, v)
-        return (
-            True,
-            v[L.V_TIME],
-            v[L.V_BATT_V],
-            v[L.V_BATT_I],
-            v[L.V_BATT_SOC],
-            v[L.V_ON_GROUND] > 0.5,
-        )
-    return True, 0.0, 0.0, 0.0, 0.0, False
+    _view_rows(x, u, p, work[0], work[5], v)
 
 
 @njit(cache=True)
-def view_scalars(x, u, p, work, v):
-    """`view_into`, returning v's scalars (time_s, battery_v, battery_a, soc, on_ground)."""
-    view_into(x, u, p, work, v)
-    return v[L.V_TIME], v[L.V_BATT_V], v[L.V_BATT_I], v[L.V_BATT_SOC], v[L.V_ON_GROUND] > 0.5
+def _clip01(c: float) -> float:
+    """c clipped to [0, 1] like `np.clip` (-0.0 kept)."""
+    if c < 0.0:
+        return 0.0
+    if c > 1.0:
+        return 1.0
+    return c
+
+
+@njit(types.void(_MEM, _VEC), cache=True)
+def view_mem(mem, v) -> None:
+    """`view_into` on a model memory (layout.M_*): v from the state and command held there."""
+    w = L.M_WORK
+    _view_rows(mem[L.M_X], mem[L.M_U], mem[L.M_P], mem[w], mem[w + 5], v)
+
+
+@njit(types.int64(_MEM, _MEM, _VEC, _F8, _F8, _F8, _F8), cache=True)
+def advance_mem(mem, noise, v, c0, c1, c2, c3) -> int:
+    """The lockstep step in one call: hold the 4 ESC commands, n RK4 sub-steps, fill the view.
+
+    `mem`: the model memory (layout.M_*; its header row gives the sub-step count and length).
+    `noise`: standard normals, one row per sub-step: the shared block, whose next unused row
+    is mem[M_HDR, M_ROW] (advanced by n), or, when mem[M_HDR, M_FRESH] is set, a fresh array
+    used from row 0. `v`: the N_VIEW output, filled when it is not empty. The commands are
+    clipped to [0, 1] as `np.clip` does (-0.0 stays -0.0) into the memory's command row.
+    Returns ADVANCE_OK; ADVANCE_REFUSED (a command is not finite) with nothing touched; or
+    ADVANCE_NEED_NOISE (the noise has fewer than n rows left from the row) with only the
+    command row written: refill the block, set the row to 0 and call again.
+    Same arithmetic as `advance_n` + `outputs`.
+    """
+    if not (math.isfinite(c0) and math.isfinite(c1) and math.isfinite(c2) and math.isfinite(c3)):
+        return ADVANCE_REFUSED
+    u = mem[L.M_U]
+    u[0] = _clip01(c0)
+    u[1] = _clip01(c1)
+    u[2] = _clip01(c2)
+    u[3] = _clip01(c3)
+    hdr = mem[L.M_HDR]
+    n = int(hdr[L.M_N_STEPS])
+    shared = hdr[L.M_FRESH] < 0.5
+    row = int(hdr[L.M_ROW]) if shared else 0
+    if row + n > noise.shape[0]:
+        return ADVANCE_NEED_NOISE
+    if shared:
+        hdr[L.M_ROW] = row + n
+    x = mem[L.M_X]
+    p = mem[L.M_P]
+    w = L.M_WORK
+    k1 = mem[w]
+    k2 = mem[w + 1]
+    k3 = mem[w + 2]
+    k4 = mem[w + 3]
+    xs = mem[w + 4]
+    y = mem[w + 5]
+    dt = hdr[L.M_DT]
+    a_v, b_v = vrs_filter_coefficients(dt, p)
+    for k in range(n):
+        _step_rows(x, u, dt, p, noise[row + k], k1, k2, k3, k4, xs, y, a_v, b_v)
+    if v.shape[0] > 0:
+        _view_rows(x, u, p, k1, y, v)
+    return ADVANCE_OK

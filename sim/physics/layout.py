@@ -12,9 +12,12 @@ float64 arrays with compile-time integer indices. Four vectors exist:
   (state + outputs, `VehicleState`'s fields in its order), filled in place by the fast path
   (`VehicleModel.advance_fast(..., out=v)`, `VehicleModel.outputs_into(v)`).
 
+A `VehicleModel` keeps x, its held command, p and the RK4 scratch as rows of one "model
+memory" array (the `M_*` rows below), so a step is one numba call with few arguments.
+
 All quantities SI; world NED, body FRD, quaternion (w, x, y, z) rotating FRD body -> NED world.
-Numba freezes these integers into compiled (and cached) kernels: after changing this file,
-delete the `__pycache__` folder of `sim/physics` so stale cached kernels are not reused.
+Numba freezes these integers into compiled (and cached) kernels: `sim.physics.kernel_cache`
+hashes this file with the kernel sources and drops the cached kernels when it changes.
 """
 
 from __future__ import annotations
@@ -120,7 +123,15 @@ P_GUST_N = 106  # number of 1-cosine gusts (<= GUST_MAX)
 P_GUST = 107  # GUST_MAX blocks of 5: start_s, duration_s, peak north, east, down (m/s)
 GUST_MAX = 8
 GUST_STRIDE = 5
-N_PARAM = P_GUST + GUST_MAX * GUST_STRIDE  # 147
+# reciprocals of the constants the derivative divides by (filled by `build_params`), so each
+# evaluation multiplies instead of dividing
+P_INV_MASS = P_GUST + GUST_MAX * GUST_STRIDE  # 1 / mass, 1/kg
+P_INV_IXX = P_INV_MASS + 1  # 1 / Ixx, 1/(kg m^2)
+P_INV_IYY = P_INV_MASS + 2
+P_INV_IZZ = P_INV_MASS + 3
+P_INV_JR = P_INV_MASS + 4  # 1 / J_r (rotor + bell inertia), 1/(kg m^2)
+P_INV_RM = P_INV_MASS + 5  # 1 / winding resistance, 1/ohm
+N_PARAM = P_INV_MASS + 6  # 153
 
 # ---- view vector v (the fast path's accessor; mirrors VehicleState field by field) ------
 V_TIME = 0  # simulated time since reset, s
@@ -141,3 +152,20 @@ V_BATT_SOC = 40  # battery state of charge, 0..1
 V_WIND_NED = 41  # 41..43 air velocity at the vehicle, NED, m/s
 V_ON_GROUND = 44  # 1.0 while resting on / sliding along the ground, else 0.0
 N_VIEW = 45
+
+# ---- model memory: one C-contiguous (M_ROWS, M_COLS) float64 array per VehicleModel ---------
+# Why: the lockstep kernel is called 400 times a second per vehicle, and numba's dispatch costs
+# ~70 ns per array argument; one array holding the state, command, parameters and scratch
+# (rows are C-contiguous vectors inside the kernel) plus the noise block and the view is the
+# whole call. Row M_HDR holds the call settings written when the step duration changes.
+M_HDR = 0  # header row: M_N_STEPS, M_DT, M_ROW, M_FRESH
+M_N_STEPS = 0  # RK4 sub-steps per call
+M_DT = 1  # sub-step length, s
+M_ROW = 2  # next unused row of the shared noise block
+M_FRESH = 3  # 1.0: the noise argument is a fresh (n_steps, N_NOISE) array, used from row 0
+M_X = 1  # row: state vector x (first N_STATE entries)
+M_U = 2  # row: the held, clipped ESC commands (first 4 entries)
+M_P = 3  # row: parameter vector p (first N_PARAM entries)
+M_WORK = 4  # rows 4..9: RK4 scratch k1, k2, k3, k4, stage state, outputs y
+M_ROWS = M_WORK + 6
+M_COLS = max(N_STATE, N_OUT, N_PARAM)

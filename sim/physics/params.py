@@ -113,6 +113,17 @@ def build_params(
             )
         p[L.P_RIG_AXIS] = RIG_AXES[rig_axis]
     p[L.P_RIG_POS : L.P_RIG_POS + 3] = _vec3(rig_pos_ned_m, "rig_pos_ned_m")
+    # reciprocals for the derivative (multiplying is ~5x cheaper than dividing)
+    with np.errstate(divide="ignore"):  # a zero gives inf, as the division would
+        for inv, value in (
+            (L.P_INV_MASS, L.P_MASS),
+            (L.P_INV_IXX, L.P_IXX),
+            (L.P_INV_IYY, L.P_IYY),
+            (L.P_INV_IZZ, L.P_IZZ),
+            (L.P_INV_JR, L.P_JR),
+            (L.P_INV_RM, L.P_RM),
+        ):
+            p[inv] = np.float64(1.0) / p[value]
     return p
 
 

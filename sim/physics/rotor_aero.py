@@ -32,12 +32,18 @@ thrust of an ideally twisted blade, where lambda = (V_c + v_i) / (w R) is the ac
 ratio and lambda_0 the hover one; theta - lambda_0 = 4 C_T / (sigma a). In hover in still air
 lambda = lambda_0 and the correction is exactly 1. T and v_i are solved together: in climb
 and level flight by one Newton iteration on the combined Glauert/blade-element equation
-(`_solve_thrust_climb`), in descent by a bracketed Newton iteration on T with the analytic
-slope of the axial/empirical inflow (`_solve_thrust`; secant steps where the Glauert blend
-rules, mu > 0.6); both deterministic with capped step counts, stopping as soon as the next
-step would be below the tolerance (quadratic convergence: about 3 steps). Torque:
+(`_solve_thrust_climb`), in descent below the Glauert blend by a bracketed Newton iteration on
+V_h = sqrt(T / (2 rho A)) with the analytic slope of the axial/empirical inflow
+(`_solve_descent_vh`: it starts from the hover value without a square root), and otherwise
+by a bracketed Newton/secant iteration on T (`_solve_thrust_general`; secant steps where the
+Glauert blend rules, mu > 0.6); all deterministic with capped step counts, stopping as soon as
+the next step would be below the tolerance (quadratic convergence: about 2-3 steps). Torque:
 Q = d w^2 (rho / rho_ref) + (T (V_c + v_i) - T_0 v_0) / w, the hover torque plus the change of
 ideal induced/climb power.
+
+Speed: this runs 16 times per RK4 sub-step (4 rotors x 4 stages). The per-rotor path
+(`rotor_loads_with` and the solvers it calls) is `inline="always"`, so numba compiles it into
+the derivative's rotor loop instead of a call per rotor returning an 8-tuple (~6 % of a step).
 """
 
 from __future__ import annotations
@@ -154,7 +160,7 @@ def induced_velocity_ratio(x: float, mu: float) -> float:
     return ratio
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def vrs_severity(x: float, mu: float) -> float:
     """0..1 strength of the vortex-ring state: sin^2(pi x / 2) on -2 < x < 0, faded by mu."""
     if x >= 0.0 or x <= -2.0:
@@ -163,7 +169,7 @@ def vrs_severity(x: float, mu: float) -> float:
     return s * s * (1.0 - smoothstep(mu / MU_VRS_FADE))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def ground_effect_gain(
     height_m: float, radius_m: float, inplane_m_s: float, v_i_m_s: float, max_gain: float
 ) -> float:
@@ -174,17 +180,21 @@ def ground_effect_gain(
     """
     if height_m <= 0.0:
         return max_gain
-    # k = (R / 4z)^2 / (1 + (V / v_i)^2) = R^2 v_i^2 / (16 z^2 (v_i^2 + V^2)): one division
+    # k = (R / 4z)^2 / (1 + (V / v_i)^2) = num / den with num = R^2 v_i^2 and
+    # den = 16 z^2 (v_i^2 + V^2), so the gain 1 / (1 - k) = den / (den - num): one division.
+    # The cap 1 / (1 - k) >= max_gain reads max_gain num >= (max_gain - 1) den (den > num > 0).
     r2 = radius_m * radius_m
     z2 = 16.0 * height_m * height_m
     if v_i_m_s > 0.0:
         vi2 = v_i_m_s * v_i_m_s
-        k = r2 * vi2 / (z2 * (vi2 + inplane_m_s * inplane_m_s))
+        num = r2 * vi2
+        den = z2 * (vi2 + inplane_m_s * inplane_m_s)
     else:
-        k = r2 / z2
-    if k >= 1.0 - 1.0 / max_gain:
+        num = r2
+        den = z2
+    if max_gain * num >= (max_gain - 1.0) * den:
         return max_gain
-    return 1.0 / (1.0 - k)
+    return den / (den - num)
 
 
 @njit(cache=True)
@@ -234,7 +244,7 @@ def _thrust_residual(thrust, t0, v_c, v_inplane, inv_tip, inv_two_rho_a, theta, 
     return f, v_i, dvi_dt
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _solve_thrust_climb(t0, v_h0, v_c, v_inplane, inv_tip, inv_two_rho_a, theta, inv_margin0):
     """Climb / level / forward flight (V_c >= 0): one Newton iteration on v_i directly.
 
@@ -264,9 +274,101 @@ def _solve_thrust_climb(t0, v_h0, v_c, v_inplane, inv_tip, inv_two_rho_a, theta,
     return t0 * (theta - (v_c + v) * inv_tip) * inv_margin0, v
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _solve_thrust(t0, v_h0, v_c, v_inplane, inv_tip, inv_two_rho_a, theta, inv_margin0):
     """Thrust consistent with blade-element inflow and momentum-theory induced velocity.
+
+    Climb and level flight (V_c >= 0): `_solve_thrust_climb`. Descent: `_solve_descent_vh`
+    (Newton on V_h, below the Glauert blend), else `_solve_thrust_general` (Newton/secant on
+    T, any in-plane speed). Returns (thrust, v_i, V_h): V_h = sqrt(T / (2 rho A)) when the
+    solver knows it without a square root, else 0.0. Exactly (t0, v_h0) in hover in still
+    air.
+    """
+    hi = t0 * (theta - v_c * inv_tip) * inv_margin0
+    if hi <= 0.0:
+        return 0.0, 0.0, 0.0  # climbing faster than the blades can push air: no thrust
+    if v_c >= 0.0:
+        thrust, v_i = _solve_thrust_climb(
+            t0, v_h0, v_c, v_inplane, inv_tip, inv_two_rho_a, theta, inv_margin0
+        )
+        return thrust, v_i, 0.0
+    thrust, v_i, v_h = _solve_descent_vh(
+        t0, v_h0, v_c, v_inplane, inv_tip, inv_two_rho_a, theta, inv_margin0, hi
+    )
+    if thrust >= 0.0:
+        return thrust, v_i, v_h
+    thrust, v_i = _solve_thrust_general(
+        t0, v_h0, v_c, v_inplane, inv_tip, inv_two_rho_a, theta, inv_margin0
+    )
+    return thrust, v_i, 0.0
+
+
+@njit(cache=True, inline="always")
+def _solve_descent_vh(t0, v_h0, v_c, v_inplane, inv_tip, inv_two_rho_a, theta, inv_margin0, hi):
+    """Descent (V_c < 0) below the Glauert blend: safeguarded Newton on u = V_h (eq. 15).
+
+    The same equation as `_solve_thrust_general` with u as the unknown: T = 2 rho A u^2 and
+    v_i = u r(V_c / u) G(V_xy / u) (r the axial ratio of eq. 28/29, G the level-flight Glauert
+    reduction, G^4 + mu^2 G^2 = 1), F(u) = 2 rho A u^2 - t0 (theta - (V_c + v_i) / wR) / margin0,
+    F'(u) = 4 rho A u + t0 / (wR margin0) dv_i/du, dv_i/du = G (r - x r'(x)) + r mu^2 G / s with
+    s = sqrt(mu^4 + 4) = 2 G^2 + mu^2. Why: it starts at the hover value u = v_h0 with no square
+    root and needs one square root less per step than iterating on T (two in axial flow
+    fewer). Bracket [1e-3 v_h0, sqrt(hi / (2 rho A))] (T between 1e-6 t0 and the zero-inflow
+    bound `hi`); a step leaving it bisects; a step below NEWTON_ACCEPT / 2 of v_h0 is the
+    last (T within ~1e-14 of the root, as in `_solve_thrust_general`). Returns (T, v_i, u),
+    or (-1, 0, 0) when an iterate leaves the region (mu > MU_GLAUERT_LO) or the steps run out:
+    the caller then solves with `_solve_thrust_general`.
+    """
+    c_a = 1.0 / inv_two_rho_a  # 2 rho A
+    k_slope = t0 * inv_margin0 * inv_tip
+    lo = 1e-3 * v_h0
+    hi_u = math.sqrt(hi * inv_two_rho_a)
+    u = v_h0
+    if u >= hi_u:
+        u = hi_u
+    inv_u = 1.0 / u
+    accept = 0.5 * NEWTON_ACCEPT * v_h0
+    for _ in range(THRUST_STEPS):
+        mu = v_inplane * inv_u
+        if mu > MU_GLAUERT_LO:
+            break
+        x = v_c * inv_u
+        r = axial_induced_ratio(x)
+        if mu == 0.0:
+            g = 1.0
+            extra = 0.0
+        else:
+            m2 = mu * mu
+            s = math.sqrt(m2 * m2 + 4.0)
+            g = math.sqrt(0.5 * (s - m2))
+            extra = r * m2 * g / s
+        v_i = u * (r * g)
+        dvi_du = g * (r - x * axial_induced_slope(x)) + extra
+        f = c_a * u * u - t0 * (theta - (v_c + v_i) * inv_tip) * inv_margin0
+        if f > 0.0:
+            hi_u = u
+        else:
+            lo = u
+        slope = 2.0 * c_a * u + k_slope * dvi_du
+        den = u * slope - f  # u_new = u - f / slope = den / slope, 1 / u_new = slope / den
+        if slope > 0.0 and den > 0.0:
+            u_new = den / slope
+            inv_new = slope / den
+            step = u_new - u
+            if abs(step) <= accept:
+                return c_a * u_new * u_new, v_i + dvi_du * step, u_new
+            if lo < u_new < hi_u:
+                u = u_new
+                inv_u = inv_new
+                continue
+        u = 0.5 * (lo + hi_u)
+        inv_u = 1.0 / u
+    return -1.0, 0.0, 0.0
+
+
+@njit(cache=True)
+def _solve_thrust_general(t0, v_h0, v_c, v_inplane, inv_tip, inv_two_rho_a, theta, inv_margin0):
+    """Descent thrust, any in-plane speed: the general solver behind `_solve_thrust`.
 
     Safeguarded Newton on F(T) = T - t0 (theta - lambda(T)) / (theta - lambda_0), bracketed
     by [0, t0 (theta - V_c / wR) / margin0] (v_i >= 0 bounds lambda below). The slope is
@@ -277,12 +379,6 @@ def _solve_thrust(t0, v_h0, v_c, v_inplane, inv_tip, inv_two_rho_a, theta, inv_m
     Exactly t0 in hover in still air (F(t0) == 0 there). Returns (thrust, v_i).
     """
     hi = t0 * (theta - v_c * inv_tip) * inv_margin0
-    if hi <= 0.0:
-        return 0.0, 0.0  # climbing faster than the blades can push air: no thrust
-    if v_c >= 0.0:
-        return _solve_thrust_climb(
-            t0, v_h0, v_c, v_inplane, inv_tip, inv_two_rho_a, theta, inv_margin0
-        )
     lo = 0.0
     thrust = min(t0, hi)
     f, v_i, dvi_dt = _thrust_residual(
@@ -346,7 +442,7 @@ def rotor_constants(rho: float, p):
     return rho_ratio, inv_two_rho_a, c_vh, inv_margin0, inv_r
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rotor_loads_with(
     omega: float,
     vx: float,
@@ -376,12 +472,14 @@ def rotor_loads_with(
     if p[L.P_INFLOW] > 0.5:
         inv_tip = inv_w * inv_r
         v_h0 = omega * c_vh  # eq. 15 at the hover thrust of this speed
-        thrust, v_i = _solve_thrust(
+        thrust, v_i, v_h = _solve_thrust(
             t0, v_h0, v_c, v_inplane, inv_tip, inv_two_rho_a, p[L.P_THETA], inv_margin0
         )
         torque = q0 + (thrust * (v_c + v_i) - t0 * v_h0) * inv_w
         if vrs_on and v_c < 0.0:  # the vortex-ring state needs descent (x < 0)
-            inv_vh = 1.0 / math.sqrt(max(thrust, 1e-6 * t0) * inv_two_rho_a)
+            if v_h <= 0.0:
+                v_h = math.sqrt(max(thrust, 1e-6 * t0) * inv_two_rho_a)
+            inv_vh = 1.0 / v_h
             severity = vrs_severity(v_c * inv_vh, v_inplane * inv_vh)
             if severity > 0.0:
                 thrust *= (1.0 - p[L.P_VRS_LOSS] * severity) * (

@@ -7,7 +7,6 @@ All quantities SI. This is a read-only snapshot: the integrator keeps its own fl
 
 from __future__ import annotations
 
-import operator
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,17 +19,29 @@ Quat = np.ndarray  # shape (4,), float64, (w, x, y, z)
 
 
 class _PackedTruth:
-    """Base of `VehicleState` holding one non-field slot, `_buf`.
+    """Base of `VehicleState` holding one non-field slot, `_buf`, and building fields lazily.
 
-    `VehicleModel` builds its snapshots as numpy views into one fresh `layout.N_VIEW` vector
-    (one allocation instead of 13 copies) and keeps that vector in `_buf`, so the sensors can
-    read the whole truth in one array. It is not a dataclass field: `fields()`, equality,
-    `repr`, `replace()` and pickling ignore it (a replaced or unpickled state has no `_buf`
-    and readers fall back to the fields). The field arrays are views into `_buf`, so an
+    `VehicleModel` builds its snapshots on one fresh `layout.N_VIEW` vector kept in `_buf`
+    (so the sensors can read the whole truth as one array) and leaves the field slots empty:
+    a field is made on its first read (`__getattr__` runs only for an empty slot), as a numpy
+    view into `_buf` or a Python float / bool, and stored in its slot, so later reads cost a
+    plain slot read. Why: the snapshot is taken 400 times a second and most readers touch two
+    or three fields, so building all 17 up front (12 array views) was most of its cost.
+    `_buf` is not a dataclass field: `fields()`, equality, `repr`, `replace()` and pickling
+    see only the fields (reading them fills them), so a replaced or unpickled state has no
+    `_buf` and readers fall back to the fields. The array fields are views into `_buf`, so an
     in-place edit of a field is seen through `_buf` too.
     """
 
     __slots__ = ("_buf",)
+
+    def __getattr__(self, name: str):
+        make = _LAZY.get(name)
+        if make is None:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        value = make(_get_buf(self))  # AttributeError when there is no buffer either
+        _SETTER_BY_NAME[name](self, value)
+        return value
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,70 +68,55 @@ class VehicleState(_PackedTruth):
 
 
 _new_state = object.__new__
-_SETTERS = tuple(getattr(VehicleState, name).__set__ for name in VehicleState.__dataclass_fields__)
-(
-    _set_time,
-    _set_pos,
-    _set_vel,
-    _set_q,
-    _set_omega,
-    _set_accel,
-    _set_sf,
-    _set_motor_w,
-    _set_motor_i,
-    _set_thrust,
-    _set_force,
-    _set_moment,
-    _set_batt_v,
-    _set_batt_i,
-    _set_soc,
-    _set_wind,
-    _set_ground,
-) = _SETTERS
+_SETTER_BY_NAME = {
+    name: getattr(VehicleState, name).__set__ for name in VehicleState.__dataclass_fields__
+}
 _set_buf = _PackedTruth._buf.__set__  # type: ignore[attr-defined]
-_views = operator.itemgetter(
-    slice(L.V_POS, L.V_POS + 3),
-    slice(L.V_VEL, L.V_VEL + 3),
-    slice(L.V_QUAT, L.V_QUAT + 4),
-    slice(L.V_OMEGA, L.V_OMEGA + 3),
-    slice(L.V_ACCEL_NED, L.V_ACCEL_NED + 3),
-    slice(L.V_SPECIFIC_FORCE, L.V_SPECIFIC_FORCE + 3),
-    slice(L.V_MOTOR_W, L.V_MOTOR_W + 4),
-    slice(L.V_MOTOR_I, L.V_MOTOR_I + 4),
-    slice(L.V_THRUST, L.V_THRUST + 4),
-    slice(L.V_FORCE_FRD, L.V_FORCE_FRD + 3),
-    slice(L.V_MOMENT_FRD, L.V_MOMENT_FRD + 3),
-    slice(L.V_WIND_NED, L.V_WIND_NED + 3),
-)
+_get_buf = _PackedTruth._buf.__get__  # type: ignore[attr-defined]
 
 
-def state_from_view_buffer(buf: np.ndarray, scalars: tuple) -> VehicleState:
-    """A `VehicleState` whose arrays are views into `buf` (a fresh, caller-owned N_VIEW vector).
+def _array_field(start: int, n: int):
+    def make(buf: np.ndarray) -> np.ndarray:
+        return buf[start : start + n]
 
-    Why: the snapshot is taken 400 times a second; slicing one vector and setting the frozen
-    slots directly costs a third of 13 copies plus the dataclass `__init__`. `scalars` is
-    (time_s, battery_voltage_v, battery_current_a, battery_soc, on_ground) as Python numbers.
-    `buf` must not be refilled afterwards: the state owns it (kept as `_buf`).
+    return make
+
+
+def _float_field(index: int):
+    def make(buf: np.ndarray) -> float:
+        return float(buf[index])
+
+    return make
+
+
+_LAZY = {
+    "time_s": _float_field(L.V_TIME),
+    "pos_ned_m": _array_field(L.V_POS, 3),
+    "vel_ned_m_s": _array_field(L.V_VEL, 3),
+    "q_wxyz": _array_field(L.V_QUAT, 4),
+    "omega_frd_rad_s": _array_field(L.V_OMEGA, 3),
+    "accel_ned_m_s2": _array_field(L.V_ACCEL_NED, 3),
+    "specific_force_frd_m_s2": _array_field(L.V_SPECIFIC_FORCE, 3),
+    "motor_omega_rad_s": _array_field(L.V_MOTOR_W, 4),
+    "motor_current_a": _array_field(L.V_MOTOR_I, 4),
+    "rotor_thrust_n": _array_field(L.V_THRUST, 4),
+    "force_frd_n": _array_field(L.V_FORCE_FRD, 3),
+    "moment_frd_nm": _array_field(L.V_MOMENT_FRD, 3),
+    "battery_voltage_v": _float_field(L.V_BATT_V),
+    "battery_current_a": _float_field(L.V_BATT_I),
+    "battery_soc": _float_field(L.V_BATT_SOC),
+    "wind_ned_m_s": _array_field(L.V_WIND_NED, 3),
+    "on_ground": lambda buf: bool(buf[L.V_ON_GROUND] > 0.5),
+}
+assert _LAZY.keys() == VehicleState.__dataclass_fields__.keys()
+
+
+def state_from_view_buffer(buf: np.ndarray) -> VehicleState:
+    """A `VehicleState` backed by `buf` (a fresh, caller-owned N_VIEW vector in the V_* layout).
+
+    The fields are built from `buf` on first read (see `_PackedTruth`): arrays as views into
+    it, scalars as Python numbers. `buf` must not be refilled afterwards: the state owns it.
     """
-    pos, vel, q, omega, accel, sf, motor_w, motor_i, thrust, force, moment, wind = _views(buf)
-    time_s, batt_v, batt_i, soc, on_ground = scalars
     s = _new_state(VehicleState)
-    _set_time(s, time_s)
-    _set_pos(s, pos)
-    _set_vel(s, vel)
-    _set_q(s, q)
-    _set_omega(s, omega)
-    _set_accel(s, accel)
-    _set_sf(s, sf)
-    _set_motor_w(s, motor_w)
-    _set_motor_i(s, motor_i)
-    _set_thrust(s, thrust)
-    _set_force(s, force)
-    _set_moment(s, moment)
-    _set_batt_v(s, batt_v)
-    _set_batt_i(s, batt_i)
-    _set_soc(s, soc)
-    _set_wind(s, wind)
-    _set_ground(s, on_ground)
     _set_buf(s, buf)
     return s

@@ -1,21 +1,23 @@
 """VehicleModel: the stateful wrapper the sim process drives (HIL server, CLI, tests).
 
-Holds the flat state vector, the parameter vector and the seeded random generator; each
-`advance()` integrates ceil(duration * rate) equal RK4 sub-steps in one numba call with the
+Holds the model memory (`layout.M_*`: state vector, held command, parameter vector and RK4
+scratch in one array) and the seeded random generator; each `advance()` integrates
+ceil(duration * rate) equal RK4 sub-steps in one numba call (`dynamics.advance_mem`) with the
 motor command held (command check, clipping, sub-steps and the read-out all inside that call),
-then returns a `VehicleState` snapshot whose arrays are views into one fresh vector. No I/O
-and no clock: time is the integrated simulation time. Same seed + same inputs -> bit-identical
-trajectory.
+then returns a `VehicleState` backed by one fresh view vector whose fields are built on first
+read. No I/O and no clock: time is the integrated simulation time. Same seed + same inputs ->
+bit-identical trajectory.
 
 Noise: the kernel's standard-normal draws (Dryden turbulence, vortex-ring fluctuation, one
 row of `layout.N_NOISE` per sub-step) are taken from the seeded generator in blocks of
-`NOISE_BLOCK_ROWS` rows and consumed in order, so a run is a pure function of the seed and
-the inputs whatever mix of `advance`/`advance_fast` calls and durations drives it.
+`NOISE_BLOCK_ROWS` rows and consumed in order (the kernel keeps the next row in the memory's
+header and asks for a refill when the block runs short), so a run is a pure function of the
+seed and the inputs whatever mix of `advance`/`advance_fast` calls drives it. A refused
+(non-finite) command draws nothing.
 
 The lockstep hot path is `advance_fast(cmd, duration_s, out=view.buf)`: the same numba call
-filling a preallocated `VehicleView` vector, with the scratch arrays and command array reused
-(no per-call array allocations). It is bit for bit the trajectory and numbers of `advance()`
-+ `state()`.
+filling a preallocated `VehicleView` vector (no per-call array allocations). It is bit for
+bit the trajectory and numbers of `advance()` + `state()`.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ import numpy as np
 
 from sim.physics import layout as L
 from sim.physics.airframe import RHO_SEA_LEVEL_KG_M3, Airframe
-from sim.physics.dynamics import N_WORK, advance_view_into, view_into, view_scalars
+from sim.physics.dynamics import ADVANCE_NEED_NOISE, ADVANCE_OK, advance_mem, view_mem
 from sim.physics.environment import EnvironmentConfig, WindConfig
 from sim.physics.params import build_params, set_disturbance_params, set_wind_params
 from sim.physics.state import VehicleState, state_from_view_buffer
@@ -73,27 +75,29 @@ class VehicleModel:
         self._rig_axis = rig_axis
         self._force = np.zeros(3)
         self._torque = np.zeros(3)
-        self._p = build_params(
+        # the model memory (layout.M_*): state, held command, parameters, scratch and the call
+        # header in one array, so a step is one numba call with few arguments
+        self._mem = np.zeros((L.M_ROWS, L.M_COLS))
+        self._hdr = self._mem[L.M_HDR]
+        self._x = self._mem[L.M_X, : L.N_STATE]
+        self._cmd = self._mem[L.M_U, :4]
+        self._p = self._mem[L.M_P, : L.N_PARAM]
+        self._p[:] = build_params(
             airframe,
             self._environment,
             self._wind,
             physics_rate_hz=self._rate_hz,
             rig_axis=rig_axis,
         )
-        self._cmd = np.zeros(4)
-        self._x = np.zeros(L.N_STATE)
         self._rng = np.random.default_rng(self._seed)
         self._stiffness_error = self._check_stiffness()
-        # scratch reused by every advance / advance_fast / state / outputs_into call
-        self._work = np.zeros((6, N_WORK))
         self._noise_block = np.zeros((NOISE_BLOCK_ROWS, L.N_NOISE))
-        self._noise_row = NOISE_BLOCK_ROWS  # block used up: the first step draws a new one
-        self._src = np.zeros(4)
         self._fast_duration_s: float | None = None
         self._fast_n = 0
         self._fast_dt_s = 0.0
+        self._fresh_noise = False  # more sub-steps per call than the block holds
         self._fast_out: np.ndarray | None = None
-        self._no_view = np.zeros(L.N_VIEW)
+        self._no_view = np.zeros(0)
         self.reset(spawn_alt_m)
 
     # ---- properties ---------------------------------------------------------------------
@@ -164,17 +168,16 @@ class VehicleModel:
             raise ValueError(self._stiffness_error)
         if duration_s != self._fast_duration_s or type(duration_s) is not float:
             self._prepare_duration(duration_s)
-        src = self._command_source(motor_cmd_norm)
-        n = self._fast_n
-        noise, row0 = self._take_noise(n)
         buf = np.empty(L.N_VIEW)
-        scalars = advance_view_into(
-            self._x, src, self._cmd, self._fast_dt_s, n, self._p, noise, row0, self._work, buf, True
-        )
-        if not scalars[0]:
-            self._give_back_noise(n)
-            self._refuse_cmd(src)
-        return state_from_view_buffer(buf, scalars[1:])
+        noise = self._noise_for(motor_cmd_norm) if self._fresh_noise else self._noise_block
+        try:
+            c0, c1, c2, c3 = motor_cmd_norm  # type: ignore[misc]
+            status = advance_mem(self._mem, noise, buf, c0, c1, c2, c3)
+        except (TypeError, ValueError):
+            status = self._advance_checked(motor_cmd_norm, noise, buf)
+        if status != ADVANCE_OK:
+            self._advance_again(status, motor_cmd_norm, noise, buf)
+        return state_from_view_buffer(buf)
 
     def advance_fast(
         self,
@@ -187,72 +190,52 @@ class VehicleModel:
         Same sub-steps, noise draws and arithmetic as `advance()`, so the trajectory is bit
         identical. `out`: a C-contiguous float64 vector of `layout.N_VIEW` (e.g. a
         `VehicleView.buf`) refilled with the post-step numbers `state()` would return.
-        Fastest with a float64 ndarray of shape (4,) as command (any 4-number sequence
-        works) and the same `duration_s` and `out` every call (both are checked once and
-        cached). Raises ValueError for bad input, like `advance()`.
+        Fastest with the same `duration_s` and `out` every call (both are checked once and
+        cached); the command is any 4 numbers (tuple, list or array). Raises ValueError for
+        bad input, like `advance()`.
         """
         if self._stiffness_error is not None:
             raise ValueError(self._stiffness_error)
         if duration_s != self._fast_duration_s or type(duration_s) is not float:
             self._prepare_duration(duration_s)
         if out is None:
-            fill = False
             out = self._no_view
         elif out is not self._fast_out:
             self._check_view_buffer(out)
             self._fast_out = out
-            fill = True
-        else:
-            fill = True
-        src = self._command_source(motor_cmd_norm)
-        n = self._fast_n
-        noise, row0 = self._take_noise(n)
-        ok = advance_view_into(
-            self._x, src, self._cmd, self._fast_dt_s, n, self._p, noise, row0, self._work, out, fill
-        )[0]
-        if not ok:
-            self._give_back_noise(n)
-            self._refuse_cmd(src)
-
-    def _command_source(self, motor_cmd_norm: object) -> np.ndarray:
-        """The command as a float64 (4,) array for the kernel (which checks and clips it)."""
-        src = motor_cmd_norm
-        if (
-            type(src) is np.ndarray
-            and src.dtype == np.float64
-            and src.ndim == 1
-            and src.shape[0] == 4
-        ):
-            return src
-        src = self._src
+        noise = self._noise_for(motor_cmd_norm) if self._fresh_noise else self._noise_block
         try:
-            if len(motor_cmd_norm) != 4:  # type: ignore[arg-type]
-                raise ValueError
-            src[:] = motor_cmd_norm
+            c0, c1, c2, c3 = motor_cmd_norm  # type: ignore[misc]
+            status = advance_mem(self._mem, noise, out, c0, c1, c2, c3)
         except (TypeError, ValueError):
-            return self._check_cmd(motor_cmd_norm)  # raises with the standard message
-        return src
+            status = self._advance_checked(motor_cmd_norm, noise, out)
+        if status != ADVANCE_OK:
+            self._advance_again(status, motor_cmd_norm, noise, out)
 
-    def _refuse_cmd(self, src: np.ndarray) -> None:
-        self._check_cmd(src)  # raises with the standard message
-        raise ValueError(f"motor_cmd_norm must be finite, got {list(src)}")
+    def _advance_checked(self, motor_cmd_norm: object, noise: np.ndarray, out: np.ndarray) -> int:
+        """The kernel call for a command that is not 4 plain numbers (raises if it is bad)."""
+        c0, c1, c2, c3 = self._check_cmd(motor_cmd_norm).tolist()  # type: ignore[arg-type]
+        return advance_mem(self._mem, noise, out, c0, c1, c2, c3)
 
-    def _take_noise(self, n: int) -> tuple[np.ndarray, int]:
-        """n rows of standard normals for n sub-steps: (array, first row), block-buffered."""
-        row = self._noise_row
-        if row + n <= NOISE_BLOCK_ROWS:
-            self._noise_row = row + n
-            return self._noise_block, row
-        if n > NOISE_BLOCK_ROWS:
-            return self._rng.standard_normal((n, L.N_NOISE)), 0
-        self._rng.standard_normal(out=self._noise_block)
-        self._noise_row = n
-        return self._noise_block, 0
+    def _advance_again(
+        self, status: int, motor_cmd_norm: object, noise: np.ndarray, out: np.ndarray
+    ) -> None:
+        """After a kernel call that did not step: refill the noise block and retry with the
+        command it already loaded (clipped), or refuse the command."""
+        if status == ADVANCE_NEED_NOISE:
+            self._rng.standard_normal(out=self._noise_block)
+            self._hdr[L.M_ROW] = 0.0
+            c0, c1, c2, c3 = self._cmd.tolist()
+            if advance_mem(self._mem, noise, out, c0, c1, c2, c3) == ADVANCE_OK:
+                return
+        self._check_cmd(motor_cmd_norm)  # type: ignore[arg-type]  # raises with the message
+        raise ValueError(f"motor_cmd_norm must be finite, got {motor_cmd_norm!r}")
 
-    def _give_back_noise(self, n: int) -> None:
-        """Undo `_take_noise(n)` for a refused command (rows of the current block only)."""
-        if self._noise_row >= n and n <= NOISE_BLOCK_ROWS:
-            self._noise_row -= n
+    def _noise_for(self, motor_cmd_norm: object) -> np.ndarray:
+        """Fresh normals for a call longer than the noise block (command checked first, so a
+        refused command draws nothing)."""
+        self._check_cmd(motor_cmd_norm)  # type: ignore[arg-type]
+        return self._rng.standard_normal((self._fast_n, L.N_NOISE))
 
     def outputs_into(self, out: np.ndarray) -> None:
         """Fill `out` (C-contiguous float64, `layout.N_VIEW`) with the current state's numbers.
@@ -261,7 +244,7 @@ class VehicleModel:
         """
         if out is not self._fast_out:
             self._check_view_buffer(out)
-        view_into(self._x, self._cmd, self._p, self._work, out)
+        view_mem(self._mem, out)
 
     def view(self) -> VehicleView:
         """A new `VehicleView` holding the current numbers; refill it with
@@ -282,6 +265,10 @@ class VehicleModel:
         self._fast_n = n
         self._fast_dt_s = duration_s / n if n > 0 else 0.0
         self._fast_duration_s = duration_s if type(duration_s) is float else None
+        self._fresh_noise = n > NOISE_BLOCK_ROWS
+        self._hdr[L.M_N_STEPS] = n
+        self._hdr[L.M_DT] = self._fast_dt_s
+        self._hdr[L.M_FRESH] = 1.0 if self._fresh_noise else 0.0
 
     @staticmethod
     def _check_view_buffer(out: object) -> None:
@@ -299,8 +286,8 @@ class VehicleModel:
     def state(self) -> VehicleState:
         """Snapshot of the current state (with forces, currents and thrusts evaluated now)."""
         buf = np.empty(L.N_VIEW)
-        scalars = view_scalars(self._x, self._cmd, self._p, self._work, buf)
-        return state_from_view_buffer(buf, scalars)
+        view_mem(self._mem, buf)
+        return state_from_view_buffer(buf)
 
     # ---- run-time inputs ----------------------------------------------------------------
     def set_disturbance(self, force_frd_n: Sequence[float], torque_frd_nm: Sequence[float]) -> None:
@@ -347,10 +334,10 @@ class VehicleModel:
             x[L.X_MOTOR_I : L.X_MOTOR_I + 4] = [self._steady_current_a(wi) for wi in w]
         x[L.X_CONTACT] = 1.0 if (spawn_alt_m == 0.0 and self._environment.ground) else 0.0
         self._p[L.P_RIG_POS : L.P_RIG_POS + 3] = x[L.X_POS : L.X_POS + 3]
-        self._x = x
-        self._cmd = np.zeros(4)
+        self._x[:] = x
+        self._cmd[:] = 0.0
         self._rng = np.random.default_rng(self._seed)
-        self._noise_row = NOISE_BLOCK_ROWS
+        self._hdr[L.M_ROW] = NOISE_BLOCK_ROWS  # block used up: the first step draws a new one
 
     # ---- trims --------------------------------------------------------------------------
     def hover_rotor_speed_rad_s(self) -> float:

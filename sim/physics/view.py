@@ -94,12 +94,4 @@ class VehicleView:
 
     def snapshot(self) -> VehicleState:
         """A `VehicleState` with copies of the current numbers (equal to `VehicleModel.state()`)."""
-        buf = self.buf.copy()
-        scalars = (
-            float(buf[L.V_TIME]),
-            float(buf[L.V_BATT_V]),
-            float(buf[L.V_BATT_I]),
-            float(buf[L.V_BATT_SOC]),
-            bool(buf[L.V_ON_GROUND] > 0.5),
-        )
-        return state_from_view_buffer(buf, scalars)
+        return state_from_view_buffer(self.buf.copy())

@@ -100,7 +100,7 @@ def _lockstep_us(name: str, turbulence_w20_m_s: float) -> tuple[float, float, fl
     load on a shared machine inflates it less): snapshot path, fast path with and without the
     view, and the kernel floor (3 RK4 sub-steps + one output evaluation, no Python)."""
     from sim.physics import layout as L
-    from sim.physics.dynamics import N_WORK, advance_view_into
+    from sim.physics.dynamics import advance_mem
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -133,15 +133,17 @@ def _lockstep_us(name: str, turbulence_w20_m_s: float) -> tuple[float, float, fl
         for _ in range(LOCKSTEP_STEPS):
             model.advance_fast(hover, 0.0025)
 
-    noise = np.zeros((3 * LOCKSTEP_STEPS, L.N_NOISE))
-    work = np.zeros((6, N_WORK))
-    cmd = np.empty(4)
+    noise = np.zeros((3, L.N_NOISE))
+    mem = model._mem.copy()  # the model memory with a fresh-noise header: no RNG, no refills
+    mem[L.M_HDR, L.M_N_STEPS] = 3
+    mem[L.M_HDR, L.M_DT] = 0.0025 / 3
+    mem[L.M_HDR, L.M_FRESH] = 1.0
+    c0, c1, c2, c3 = hover.tolist()
 
     def kernel() -> None:
-        for k in range(LOCKSTEP_STEPS):  # same work, one numba call per step, no RNG
-            advance_view_into(
-                model._x, hover, cmd, 0.0025 / 3, 3, model._p, noise, 3 * k, work, view.buf, True
-            )
+        mem[L.M_X, : L.N_STATE] = model._x
+        for _ in range(LOCKSTEP_STEPS):  # same work, one numba call per step
+            advance_mem(mem, noise, view.buf, c0, c1, c2, c3)
 
     result = best(old), best(fast), best(fast_no_view), best(kernel)
     assert np.all(np.isfinite(view.buf)) and view.pos_ned_m[2] < -20.0

@@ -12,7 +12,9 @@ from sim.physics import EnvironmentConfig, build_params, load_airframe
 from sim.physics import layout as L
 from sim.physics.environment import WindConfig
 from sim.physics.rotor_aero import (
+    _solve_descent_vh,
     _solve_thrust,
+    _solve_thrust_general,
     _thrust_residual,
     axial_induced_ratio,
     axial_induced_slope,
@@ -180,8 +182,44 @@ def test_descent_thrust_solves_the_combined_inflow_equation(v_c, v_inplane):
     rho_ratio, inv_two_rho_a, c_vh, inv_margin0, inv_r = rotor_constants(1.225, p)
     t0 = p[L.P_B] * w * w * rho_ratio
     args = (v_c, v_inplane, inv_r / w, inv_two_rho_a, p[L.P_THETA], inv_margin0)
-    thrust, v_i = _solve_thrust(t0, w * c_vh, *args)
+    thrust, v_i, _v_h = _solve_thrust(t0, w * c_vh, *args)
     f, v_i_at_thrust, _slope = _thrust_residual(thrust, t0, *args)
     assert 0.0 < thrust < 3.0 * t0
     assert abs(f) <= 1e-12 * t0
     assert v_i == pytest.approx(v_i_at_thrust, rel=1e-12)
+
+
+@pytest.mark.parametrize("name", ["kisilowski2020", "iris", "crazyflie"])
+@pytest.mark.parametrize("v_c", [-1e-9, -0.01, -0.4, -2.0, -9.0, -25.0])
+@pytest.mark.parametrize("v_inplane", [0.0, 0.03, 1.5])
+def test_descent_newton_on_vh_lands_on_the_thrust_solver_root(name, v_c, v_inplane):
+    """The V_h form of the descent solve (hover start, no square root) and the Newton/secant
+    iteration on T solve the same equation: thrust and v_i agree to ~1e-12 and V_h is
+    sqrt(T / (2 rho A)), in the VRS, blend and windmill states."""
+    _, p = _params(name)
+    w = 0.8 * p[L.P_WMAX]
+    rho_ratio, inv_two_rho_a, c_vh, inv_margin0, inv_r = rotor_constants(1.225, p)
+    t0 = p[L.P_B] * w * w * rho_ratio
+    args = (v_c, v_inplane, inv_r / w, inv_two_rho_a, p[L.P_THETA], inv_margin0)
+    hi = t0 * (p[L.P_THETA] - v_c * inv_r / w) * inv_margin0
+    thrust, v_i, v_h = _solve_descent_vh(t0, w * c_vh, *args, hi)
+    assert thrust > 0.0  # solved in this form (mu stays below the Glauert blend)
+    ref_thrust, ref_v_i = _solve_thrust_general(t0, w * c_vh, *args)
+    assert thrust == pytest.approx(ref_thrust, rel=1e-12)
+    assert v_i == pytest.approx(ref_v_i, rel=1e-12)
+    assert v_h == pytest.approx(math.sqrt(thrust * inv_two_rho_a), rel=1e-15)
+    assert _solve_thrust(t0, w * c_vh, *args) == (thrust, v_i, v_h)
+
+
+def test_descent_with_fast_edgewise_flow_falls_back_to_the_thrust_solver():
+    _, p = _params()
+    w = 475.0
+    rho_ratio, inv_two_rho_a, c_vh, inv_margin0, inv_r = rotor_constants(1.225, p)
+    t0 = p[L.P_B] * w * w * rho_ratio
+    args = (-5.0, 12.0, inv_r / w, inv_two_rho_a, p[L.P_THETA], inv_margin0)  # mu ~ 0.85
+    hi = t0 * (p[L.P_THETA] + 5.0 * inv_r / w) * inv_margin0
+    assert _solve_descent_vh(t0, w * c_vh, *args, hi) == (-1.0, 0.0, 0.0)
+    thrust, v_i, v_h = _solve_thrust(t0, w * c_vh, *args)
+    assert (thrust, v_i) == _solve_thrust_general(t0, w * c_vh, *args) and v_h == 0.0
+    f, _v_i, _slope = _thrust_residual(thrust, t0, *args)
+    assert abs(f) <= 1e-12 * t0

@@ -4,8 +4,12 @@ Pure: no sockets, no clock (time is `SensorFrame.time_us`), no global RNG; the o
 parameter store's own persistence. Per step: estimator -> failsafes -> flight mode (position /
 altitude controllers) -> attitude -> rate -> mixer -> motor shaping -> land detector.
 The numeric hot path runs in numba kernels over the controllers' float64 state arrays: one call
-for the estimator (`estimator_step`), one each for the xy and z controllers, and one for
-attitude -> rate -> mixer -> motors -> land detector (`output_stage`); the classes stay the API.
+for the estimator (`estimator_step`), one for the xy + z controllers of a position-controlled
+mode (`position_stage`), and one for attitude -> rate -> mixer -> motors -> land detector ->
+hover learning (`output_stage`); the classes stay the API. Each kernel's arrays are views into
+one buffer and it is called through its compiled entry point (`kernel_entry`): per-argument
+dispatch and array unboxing were most of a call's cost. Slow checks run only when they can
+fire (battery timers idle, failsafe timeouts not reached, fence at 25 Hz, home at 1 Hz).
 Commands never raise: bad input returns DENIED/FAILED before reaching a controller.
 """
 
@@ -14,18 +18,29 @@ from __future__ import annotations
 import math
 from collections import deque
 
+import numpy as np
+
 from fcu.core.arming import ArmingInputs, arm_failures, prearm_failures
 from fcu.core.commands import CommandResult, PilotInput, Severity
 from fcu.core.config import FcuConfig
 from fcu.core.control.altitude import AltitudeController
 from fcu.core.control.attitude import AttitudeController
+from fcu.core.control.mixer import LIM_HI as MIX_LIM_HI
+from fcu.core.control.mixer import LIM_LO as MIX_LIM_LO
+from fcu.core.control.mixer import LIM_RP as MIX_LIM_RP
+from fcu.core.control.mixer import LIM_YAW as MIX_LIM_YAW
+from fcu.core.control.mixer import THRUST as MIX_THRUST
 from fcu.core.control.mixer import Mixer
+from fcu.core.control.motor_output import SPOOL as MOT_SPOOL
 from fcu.core.control.motor_output import MotorOutput, SpoolState
-from fcu.core.control.output_stage import output_stage
+from fcu.core.control.output_stage import output_stage, pack_inner_state
 from fcu.core.control.position import PositionController
 from fcu.core.control.rate import RateController
+from fcu.core.estimator.attitude import BIAS as ATT_BIAS
 from fcu.core.estimator.estimator import Estimator
 from fcu.core.estimator.geodesy import lla_to_ne_m
+from fcu.core.estimator.position import AXIS_SIZE
+from fcu.core.estimator.position import B as POS_B
 from fcu.core.failsafe import (
     BatteryMonitor,
     FailsafeAction,
@@ -41,7 +56,9 @@ from fcu.core.fence import (
     FenceZones,
     zones_from_plan,
 )
+from fcu.core.frozen_build import positional_builder
 from fcu.core.geometry import Quat, Vec3
+from fcu.core.kernel_entry import entry_point
 from fcu.core.land_detector import LandDetector
 from fcu.core.mission import MissionItem, MissionResult, MissionType, Plan, PlanStore
 from fcu.core.modes import MODE_CLASSES, CopterMode, FlightMode, ModeContext, Setpoints
@@ -71,7 +88,9 @@ FENCE_GIVE_UP_DISTANCE_M = 100.0
 REACHED_QUEUE = 64
 HOME_UPDATE_PERIOD_US = 1_000_000  # disarmed home follows the EKF at 1 Hz ...
 HOME_UPDATE_MIN_MOVE_M = 0.5  # ... when the vehicle moved this far (no HOME_POSITION spam)
-SPOOL_UNLIMITED = float(SpoolState.THROTTLE_UNLIMITED)
+_build_motor_outputs = positional_builder(MotorOutputs)
+_output_stage = entry_point(output_stage)  # the compiled kernel, without the dispatcher
+_SPOOL_NAMES = tuple(SpoolState(i).name for i in range(len(SpoolState)))
 
 
 class Autopilot:
@@ -126,7 +145,7 @@ class Autopilot:
         self._mode.init()
         self._sp = Setpoints()
         self._outputs = MotorOutputs((0.0, 0.0, 0.0, 0.0), False)
-        self._inner_arrays = self._collect_inner_arrays()
+        self._inner = self._pack_inner()
         params.subscribe(self._on_param_change)
 
     # ------------------------------------------------------------------------------------------
@@ -145,12 +164,15 @@ class Autopilot:
         if name == "FRAME_TYPE" and not self.armed:
             self.frame = "X" if int(value) == 1 else "+"
             self.mixer = Mixer(self.frame)
+            self._inner = self._pack_inner()
 
-    def _collect_inner_arrays(self) -> tuple:
-        """The state arrays the inner-loop kernel updates in place (see output_stage)."""
-        rate = self.rate_ctl
-        return (self.att_ctl.a, *rate.pid_arrays, rate.torque, self.mixer.m, self.motors.o,
-                self.land_detector.d)  # fmt: skip
+    def _pack_inner(self) -> np.ndarray:
+        """The inner-loop controllers' state in one buffer (their arrays become views into it),
+        which the output kernel updates in place (see output_stage.pack_inner_state)."""
+        inner = pack_inner_state(self.att_ctl, self.rate_ctl, self.mixer, self.motors,
+                                 self.land_detector)  # fmt: skip
+        self._inner_mix = self.mixer.m
+        return inner
 
     def _get_mode(self, number: CopterMode) -> FlightMode:
         mode = self._modes.get(number)
@@ -173,11 +195,13 @@ class Autopilot:
         else:
             if t <= self._time_us:
                 return self._outputs  # duplicate or out-of-order frame: ignore
-            dt = min(MAX_DT_S, max(MIN_DT_S, (t - self._time_us) * 1e-6))
+            dt = (t - self._time_us) * 1e-6
+            dt = MIN_DT_S if dt < MIN_DT_S else MAX_DT_S if dt > MAX_DT_S else dt
         self._time_us = t
         self._steps += 1
         cfg = self.cfg
-        nav = self.estimator.update(frame, dt)
+        est = self.estimator
+        nav = est.update(frame, dt)
         if frame.imu is not None:
             self._imu_seen = t
         if frame.baro is not None:
@@ -189,23 +213,31 @@ class Autopilot:
             self.battery.sample(b.voltage_v, b.current_a, b.remaining_pct)
             if self.battery.voltage_v is not None:
                 self.motors.update_battery(self.battery.voltage_v, dt)
-        if self._home is not None and self._home.pos_ned_m is None and self.estimator.origin:
-            self._home = self._make_home(self._home.lat_deg, self._home.lon_deg,
-                                         self._home.alt_amsl_m)  # fmt: skip
+        home = self._home
+        origin = est._origin
+        if home is not None and home.pos_ned_m is None and origin:
+            home = self._home = self._make_home(home.lat_deg, home.lon_deg, home.alt_amsl_m)
         if not self.armed and not self._home_locked and t >= self._next_home_update_us:
             self._update_home_disarmed(t)
+            home = self._home
+        landed_now = self.land_detector.landed
         ctx = self.ctx
         ctx.nav = nav
         ctx.time_us = t
         ctx.armed = self.armed
-        ctx.landed = self.land_detector.landed
-        ctx.tilt_cos = self.estimator.tilt_cos
+        ctx.landed = landed_now
+        ctx.tilt_cos = est.tilt_cos
         ctx.pilot = self._pilot
-        ctx.home_ned_m = self._home.pos_ned_m if self._home is not None else None
-        ctx.origin = self.estimator.origin
-        if ctx.origin is not None:
-            self._on_origin(ctx.origin)
-        if self.armed and not ctx.landed:
+        ctx.home_ned_m = home.pos_ned_m if home is not None else None
+        ctx.origin = origin
+        if origin is not None:
+            seen = self._origin_seen
+            if (
+                seen is None or seen[0] is not origin or seen[1] is not home
+                or seen[2] != self.plans.serial
+            ):  # fmt: skip
+                self._on_origin(origin)
+        if self.armed and not landed_now:
             ctx.auto_armed = True
         self._run_failsafes(t, dt)
         if t >= self._next_fence_us:
@@ -219,16 +251,19 @@ class Autopilot:
             self._do_disarm(ctx.disarm_requested)
             ctx.disarm_requested = None
         # --- attitude -> rate -> mixer -> motors: one numba call ---
+        armed = self.armed
         q = nav.q_wxyz
         w = nav.omega_frd_rad_s
-        flying = self.armed and sp.spool_up
+        flying = armed and sp.spool_up
         q_sp = sp.q_sp
         if q_sp is None:
-            use_euler, d = True, (sp.roll_rad, sp.pitch_rad, sp.yaw_rad, 0.0)
+            use_euler, d0, d1, d2, d3 = True, sp.roll_rad, sp.pitch_rad, sp.yaw_rad, 0.0
         else:
-            use_euler, d = False, q_sp
+            use_euler = False
+            d0, d1, d2, d3 = q_sp
+        relax = not flying or ctx.landed
         # throttle-mix (AC_AttitudeControl_Multi): how far attitude may lift the collective
-        if not flying or ctx.landed:
+        if relax:
             mix_want = cfg.thr_mix_min
         elif self._mode.has_manual_throttle:
             mix_want = cfg.thr_mix_man
@@ -239,31 +274,29 @@ class Autopilot:
             thr_mix = self._thr_mix = min(mix_want, thr_mix + 2.0 * dt)
         elif thr_mix > mix_want:
             thr_mix = self._thr_mix = max(mix_want, thr_mix - 0.5 * dt)
-        arrays = self._inner_arrays
-        if arrays[5] is not self.mixer.m:  # the mixer is rebuilt on a FRAME_TYPE change
-            arrays = self._inner_arrays = self._collect_inner_arrays()
-        att_a, r_pid, p_pid, y_pid, torque, mix_m, mot_o, land_d = arrays
+        if self.mixer.m is not self._inner_mix:  # a new Mixer (FRAME_TYPE): pack it in
+            self._inner = self._pack_inner()
         acc = nav.accel_ned_m_s2
-        c0, c1, c2, c3, lim_lo, lim_hi, spool, landed_f = output_stage(
-            att_a, r_pid, p_pid, y_pid, torque, mix_m, mot_o, q[0], q[1], q[2], q[3], use_euler,
-            d[0], d[1], d[2], d[3], sp.yaw_rate_rad_s, w[0], w[1], w[2], dt, sp.throttle,
-            self.armed, flying, not flying or ctx.landed, land_d, self.alt_ctl.throttle_hover,
-            acc[0], acc[1], acc[2], nav.vel_ned_m_s[2], thr_mix,
+        vel_d = nav.vel_ned_m_s[2]
+        alt_ctl = self.alt_ctl
+        alt_g = alt_ctl.gains
+        # hover learning (AltitudeController.learn_hover) runs in the kernel, after the motors
+        learn = armed and alt_g.hover_learn and not self._mode.has_manual_throttle
+        c0, c1, c2, c3, lim_lo, lim_hi, _spool, landed_f, alt_ctl.throttle_hover = _output_stage(
+            self._inner, q[0], q[1], q[2], q[3], use_euler, d0, d1, d2, d3, sp.yaw_rate_rad_s,
+            w[0], w[1], w[2], dt, sp.throttle, armed, flying, relax, alt_ctl.throttle_hover,
+            acc[0], acc[1], acc[2], vel_d, thr_mix, learn, ctx.tilt_cos, alt_g.thr_hover_min,
+            alt_g.thr_hover_max,
         )  # fmt: skip
-        cmds = (c0, c1, c2, c3)
         ctx.limit_lower = lim_lo != 0.0
         ctx.limit_upper = lim_hi != 0.0
-        spooled = spool == SPOOL_UNLIMITED
         landed = landed_f != 0.0
-        if (
-            self.armed and spooled and not landed and not self._mode.has_manual_throttle
-            and ctx.tilt_cos > 0.985
-        ):  # fmt: skip
-            self.alt_ctl.learn_hover(sp.throttle * ctx.tilt_cos, -nav.vel_ned_m_s[2], dt)
-        self._auto_disarm(dt, landed)
-        del cfg
-        self._outputs = MotorOutputs(cmds, self.armed)
-        return self._outputs
+        if armed and cfg.disarm_delay_s > 0.0 and landed:
+            self._auto_disarm(dt, landed)
+        else:  # what _auto_disarm does when disarmed, disabled or in the air (never idle)
+            self._disarm_timer_s = 0.0
+        out = self._outputs = _build_motor_outputs((c0, c1, c2, c3), self.armed)
+        return out
 
     def _home_from_ekf(self) -> HomePosition | None:
         """Home at the current EKF position, or None without a good position estimate."""
@@ -311,7 +344,9 @@ class Autopilot:
 
     def _run_failsafes(self, t: int, dt: float) -> None:
         cfg = self.cfg
-        if cfg.batt_monitor > 0:
+        if cfg.batt_monitor > 0 and not self.battery.steady(
+            dt, cfg.batt_low_volt_v, cfg.batt_crt_volt_v, cfg.batt_low_timer_s
+        ):
             ev = self.battery.update(
                 dt, low_v=cfg.batt_low_volt_v, crit_v=cfg.batt_crt_volt_v,
                 timer_s=cfg.batt_low_timer_s, low_act=cfg.batt_fs_low_act,
@@ -320,14 +355,18 @@ class Autopilot:
             if ev is not None:
                 self._handle_failsafe(ev)
         gcs = self.gcs_failsafe
-        if gcs.last_heartbeat_us is not None and not gcs.active:  # else update() can't fire
+        last = gcs.last_heartbeat_us
+        # update() can only fire without an active failsafe, after a first heartbeat, timed out
+        if last is not None and not gcs.active and (t - last) * 1e-6 > cfg.fs_gcs_timeout_s:
             ev = gcs.update(
                 t, enable=cfg.fs_gcs_enable, timeout_s=cfg.fs_gcs_timeout_s, armed=self.armed
             )
             if ev is not None:
                 self._handle_failsafe(ev)
         rc = self.rc_failsafe
-        if rc.last_input_us is None or rc.active:  # no stick stream yet, or already triggered
+        last = rc.last_input_us
+        # no stick stream yet, already triggered, or input still fresh: update() can't fire
+        if last is None or rc.active or (t - last) * 1e-6 <= cfg.rc_override_time_s:
             return
         ev = rc.update(
             t, enable=cfg.fs_thr_enable, timeout_s=cfg.rc_override_time_s, armed=self.armed
@@ -618,10 +657,10 @@ class Autopilot:
         seen = self._origin_seen
         if (
             seen is not None and seen[0] is origin and seen[1] is self._home
-            and seen[2] == self.plans.revision
+            and seen[2] == self.plans.serial
         ):  # fmt: skip
             return  # nothing it depends on changed since the last call (the usual cycle)
-        self._origin_seen = (origin, self._home, dict(self.plans.revision))
+        self._origin_seen = (origin, self._home, self.plans.serial)
         if not self._declination_done:
             self._declination_done = True
             if self.cfg.compass_autodec:
@@ -964,6 +1003,11 @@ class Autopilot:
             failsafe_gcs=self.gcs_failsafe.active,
         )
 
+    @property
+    def statustext_pending(self) -> int:
+        """How many STATUSTEXT messages are queued (a per-cycle poller drains only when > 0)."""
+        return len(self._statustext)
+
     def drain_statustext(self) -> list[tuple[int, str]]:
         """Pop every queued (MAV_SEVERITY, text) message."""
         out = list(self._statustext)
@@ -971,10 +1015,17 @@ class Autopilot:
         return out
 
     def internals(self) -> dict[str, object]:
-        """Controller setpoints and terms, mixer outputs, estimator state — for the logs."""
-        mix = self.mixer.last
+        """Controller setpoints and terms, mixer outputs, estimator state — for the logs.
+
+        Taken at 50 Hz by the recorder: the status records are read from the controllers'
+        state arrays (one `tolist` each) and built without dataclass __init__ (frozen_build).
+        """
         est = self.estimator
         att = self.att_ctl.status()
+        m = self.mixer.m.tolist()
+        pf = est.position.f.tolist()
+        gb = est.attitude.a.tolist()
+        alt = self.alt_ctl
         return {
             "time_us": self._time_us,
             "mode": self._mode.name,
@@ -985,20 +1036,20 @@ class Autopilot:
             "rate_sp_frd_rad_s": att.rate_sp_frd_rad_s,
             "rate": self.rate_ctl.status(),
             "attitude": att,
-            "altitude": self.alt_ctl.status(),
+            "altitude": alt.status(),
             "position": self.pos_ctl.status(),
             "mixer": {
-                "thrust_norm": mix.thrust_norm,
-                "limit_roll_pitch": mix.limit_roll_pitch,
-                "limit_yaw": mix.limit_yaw,
-                "limit_throttle_lower": mix.limit_throttle_lower,
-                "limit_throttle_upper": mix.limit_throttle_upper,
+                "thrust_norm": tuple(m[MIX_THRUST : MIX_THRUST + 4]),
+                "limit_roll_pitch": m[MIX_LIM_RP] != 0.0,
+                "limit_yaw": m[MIX_LIM_YAW] != 0.0,
+                "limit_throttle_lower": m[MIX_LIM_LO] != 0.0,
+                "limit_throttle_upper": m[MIX_LIM_HI] != 0.0,
             },
             "motor_cmd_norm": self._outputs.motor_cmd_norm,
-            "spool_state": self.motors.spool_state.name,
-            "throttle_hover": self.alt_ctl.throttle_hover,
+            "spool_state": _SPOOL_NAMES[int(self.motors.o[MOT_SPOOL])],
+            "throttle_hover": alt.throttle_hover,
             "nav": est.state,
-            "gyro_bias_frd_rad_s": est.attitude.gyro_bias_frd_rad_s,
-            "accel_bias_ned_m_s2": tuple(ax.b for ax in est.position.axes),
+            "gyro_bias_frd_rad_s": (gb[ATT_BIAS], gb[ATT_BIAS + 1], gb[ATT_BIAS + 2]),
+            "accel_bias_ned_m_s2": (pf[POS_B], pf[AXIS_SIZE + POS_B], pf[2 * AXIS_SIZE + POS_B]),
             "ekf_origin": est.origin,
         }

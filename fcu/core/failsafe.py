@@ -82,6 +82,19 @@ class BatteryMonitor:
         if math.isfinite(remaining_pct):
             self.remaining_pct = remaining_pct
 
+    def steady(self, dt_s: float, low_v: float, crit_v: float, timer_s: float) -> bool:
+        """The per-cycle fast path of `update`: when the voltage is above both levels with the
+        timers idle (or unknown), all `update` would do is count the charge; do that and return
+        True. Otherwise change nothing and return False (call `update`)."""
+        v = self.voltage_v
+        if v is not None and (
+            self._low_s != 0.0 or self._crit_s != 0.0 or timer_s <= 0.0
+            or (low_v > 0.0 and v < low_v) or (crit_v > 0.0 and v < crit_v)
+        ):  # fmt: skip
+            return False
+        self.consumed_mah += self.current_a * dt_s / 3.6
+        return True
+
     def update(
         self, dt_s: float, *, low_v: float, crit_v: float, timer_s: float,
         low_act: int, crit_act: int,

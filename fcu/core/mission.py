@@ -299,6 +299,7 @@ class PlanStore:
     def __init__(self) -> None:
         self._plans = {t: Plan(t) for t in MissionType}
         self.revision = {t: 0 for t in MissionType}
+        self.serial = 0  # replacements of any plan: one int to compare per cycle
 
     def get(self, mission_type: MissionType) -> Plan:
         return self._plans[MissionType(mission_type)]
@@ -314,6 +315,7 @@ class PlanStore:
         if result is MissionResult.ACCEPTED:
             self._plans[mission_type] = Plan(mission_type, items)
             self.revision[mission_type] += 1
+            self.serial += 1
         return result
 
     def clear(self, mission_type: MissionType) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from fcu.core.frozen_build import positional_builder
 from fcu.core.geometry import Quat, Vec3
 
 
@@ -95,3 +96,14 @@ class SensorFrame:
     gps: GpsSample | None = None
     battery: BatterySample | None = None
     truth: TruthSample | None = None
+
+
+# Positional constructors for the 400 Hz edge (HIL link, in-process loops): the same frozen
+# samples without the dataclass __init__ (see frozen_build); every field must be given.
+make_imu_sample = positional_builder(ImuSample)
+make_baro_sample = positional_builder(BaroSample)
+make_mag_sample = positional_builder(MagSample)
+make_gps_sample = positional_builder(GpsSample)
+make_battery_sample = positional_builder(BatterySample)
+make_truth_sample = positional_builder(TruthSample)
+make_sensor_frame = positional_builder(SensorFrame)

@@ -23,20 +23,17 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from fcu.core import (
-    Autopilot,
-    BaroSample,
-    BatterySample,
-    CommandResult,
-    CopterMode,
-    GpsSample,
-    ImuSample,
-    MagSample,
-    ParameterStore,
-    SensorFrame,
-    TruthSample,
-)
+from fcu.core import Autopilot, CommandResult, CopterMode, ParameterStore
 from fcu.core.mission import MissionItem, MissionType
+from fcu.core.sensors import (
+    make_baro_sample,
+    make_battery_sample,
+    make_gps_sample,
+    make_imu_sample,
+    make_mag_sample,
+    make_sensor_frame,
+    make_truth_sample,
+)
 from gcs.sweep import metrics as M
 from gcs.sweep.scripts import Script, build_script
 from gcs.sweep.spec import RunSpec, Value
@@ -198,24 +195,18 @@ class _Flight:
         state, r = self.world.step(self.cmd)
         self.state = state
         t = self.world.time_us
+        # the samples are built positionally (fcu.core.sensors.make_*: the same frozen
+        # records without the dataclass __init__, a few µs per cycle less)
         gps = None
         if r.gps_updated and r.gps is not None:
             g = r.gps
-            gps = GpsSample(
-                g.measured_at_us,
-                g.fix_type,
-                g.lat_deg,
-                g.lon_deg,
-                g.alt_amsl_m,
-                g.vel_ned_m_s,
-                g.eph_m,
-                g.epv_m,
-                g.satellites,
-            )
+            gps = make_gps_sample(g.measured_at_us, g.fix_type, g.lat_deg, g.lon_deg,
+                                  g.alt_amsl_m, g.vel_ned_m_s, g.eph_m, g.epv_m,
+                                  g.satellites)  # fmt: skip
         truth = None
         if self.truth_on:
             geo = self.sensors.frame.ned_to_geodetic(state.pos_ned_m)
-            truth = TruthSample(
+            truth = make_truth_sample(
                 t,
                 tuple(float(v) for v in state.q_wxyz),
                 tuple(float(v) for v in state.omega_frd_rad_s),
@@ -225,23 +216,20 @@ class _Flight:
                 tuple(float(v) for v in state.vel_ned_m_s),
                 tuple(float(v) for v in state.specific_force_frd_m_s2),
             )
-        battery = None
+        battery = baro = mag = None
         if t % BATTERY_PERIOD_US == 0:
-            battery = BatterySample(
+            battery = make_battery_sample(
                 t,
                 float(state.battery_voltage_v),
                 float(state.battery_current_a),
                 100.0 * float(state.battery_soc),
             )
-        frame = SensorFrame(
-            t,
-            ImuSample(t, r.imu.accel_frd_m_s2, r.imu.gyro_frd_rad_s),
-            BaroSample(t, r.baro.pressure_pa, r.baro.temperature_c) if r.baro_updated else None,
-            MagSample(t, r.mag.field_frd_gauss) if r.mag_updated else None,
-            gps,
-            battery,
-            truth,
-        )
+        if r.baro_updated:
+            baro = make_baro_sample(t, r.baro.pressure_pa, r.baro.temperature_c)
+        if r.mag_updated:
+            mag = make_mag_sample(t, r.mag.field_frd_gauss)
+        imu = make_imu_sample(t, r.imu.accel_frd_m_s2, r.imu.gyro_frd_rad_s)
+        frame = make_sensor_frame(t, imu, baro, mag, gps, battery, truth)
         self.cmd = self.ap.step(frame).motor_cmd_norm
 
     def ready(self) -> bool:

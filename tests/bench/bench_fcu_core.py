@@ -1,10 +1,12 @@
-"""Cost of Autopilot.step in CPython (GUIDED hover and an AUTO leg on the sim, sensors included)
-and the in-process Loop's real-time factor (sim s per CPU s of this process).
+"""Cost of Autopilot.step in CPython (GUIDED hover and an AUTO leg on the sim, sensors included),
+of Autopilot.internals() (the recorder's 50 Hz snapshot), of the in-process harness's frame
+building, and the in-process Loop's real-time factor (sim s per CPU s of this process).
 
-Issue 3 target: Autopilot.step <= 25 µs in GUIDED hover and on an AUTO leg. The breakdown test
-times each stage of a step (estimator kernel + NavState, failsafes, flight mode incl. the
-position/altitude controller kernels, the inner-loop kernel: attitude -> rate -> mixer ->
-motors -> land detector, and the rest of `step`) in GUIDED, AUTO, LOITER and STABILIZE.
+Issue 3 target: Autopilot.step <= 12 µs in GUIDED hover and on an AUTO leg, internals() <= 8 µs.
+The breakdown test times each stage of a step (estimator kernel + NavState, failsafes, flight
+mode incl. the fused xy + z controller kernel, the inner-loop kernel: attitude -> rate ->
+mixer -> motors -> land detector, and the rest of `step`) in GUIDED, AUTO, LOITER, STABILIZE
+and LAND.
 """
 
 import time
@@ -88,7 +90,7 @@ def test_autopilot_step_cost_on_an_auto_leg():
 
 
 def _fly_to(kind: str):
-    """A Loop flying steadily in `kind` (guided / auto / loiter / stabilize)."""
+    """A Loop flying steadily in `kind` (guided / auto / loiter / stabilize / land)."""
     from tests.integration.harness import Loop
 
     loop = Loop()
@@ -114,6 +116,8 @@ def _fly_to(kind: str):
         loop.params.set("FS_THR_ENABLE", 0, save=False)
         loop.ap.set_pilot_input(PilotInput(throttle=0.5))
         loop.ap.set_mode(CopterMode.LOITER if kind == "loiter" else CopterMode.STABILIZE)
+    if kind == "land":
+        loop.ap.set_mode(CopterMode.LAND)  # descending at LAND_SPEED from 5 m
     loop.run(1.0)
     return loop
 
@@ -151,9 +155,8 @@ def _stage_breakdown(loop, frames: list) -> tuple[float, dict[str, float]]:
         (ap.estimator, "update", "estimator (kernel + NavState)"),
         (ap, "_run_failsafes", "failsafes"),
         (ap.mode, "run", "flight mode (run)"),
-        (ModeContext, "run_position", "  of which xy controller"),
-        (ModeContext, "run_altitude", "  of which z controller"),
-        (autopilot_module, "output_stage", "att/rate/mixer/motors/land kernel"),
+        (ModeContext, "run_position_altitude", "  of which xy + z controller kernel"),
+        (autopilot_module, "_output_stage", "att/rate/mixer/motors/land kernel"),
     ):
         fn = getattr(obj, name)
         patched.append((obj, name, fn))
@@ -180,12 +183,12 @@ def _stage_breakdown(loop, frames: list) -> tuple[float, dict[str, float]]:
 
 def test_autopilot_step_breakdown_per_mode():
     rows = []
-    for kind in ("guided", "auto", "loiter", "stabilize"):
+    for kind in ("guided", "auto", "loiter", "stabilize", "land"):
         loop = _fly_to(kind)
         frames = _capture(loop, 3.0)
-        assert loop.ap.armed and loop.alt_m > 3.0  # really flying in that mode
+        assert loop.ap.armed and loop.alt_m > 2.0  # really flying in that mode
         rows.append((kind, loop.ap.mode.name, *_stage_breakdown(loop, frames)))
-    print(f"\nAutopilot.step per mode: µs per call, CPU time, best of {REPEATS} (target <= 25 µs);"
+    print(f"\nAutopilot.step per mode: µs per call, CPU time, best of {REPEATS} (target <= 12 µs);"
           " stages: median µs per call with timers on")  # fmt: skip
     for kind, name, total, parts in rows:
         print(f"{kind:<10} ({name}) {total:6.1f} µs per step")
@@ -210,3 +213,61 @@ def test_in_process_loop_real_time_factor_in_hover():
         best = max(best, 5.0 / (time.process_time() - t0))
     print(f"\nin-process Loop (physics + sensors + fcu): {best:.1f} sim-s per CPU-s (hover)")
     assert best > 0
+
+
+def test_internals_snapshot_cost_in_hover():
+    """Autopilot.internals(): what the recorder takes at 50 Hz (INTERNALS_PERIOD_US)."""
+    loop = _fly_to("guided")
+    ap = loop.ap
+    best = float("inf")
+    for _ in range(REPEATS):
+        t0 = time.process_time()
+        for _ in range(500):
+            ap.internals()
+        best = min(best, (time.process_time() - t0) / 500 * 1e6)
+    print(f"\nAutopilot.internals(): {best:.1f} µs per call, CPU time, best of {REPEATS} "
+          "(target <= 8 µs)")  # fmt: skip
+    assert ap.internals()["rate"].roll.output == ap.rate_ctl.status().roll.output
+
+
+def test_harness_frame_building_cost_in_hover():
+    """The in-process Loop's own share of a cycle: one Loop.step minus the physics, sensor and
+    autopilot calls it makes (frame building, statustext drain), CPU time per 400 Hz cycle."""
+    loop = _fly_to("guided")
+    spent = {"physics": 0.0, "sensors": 0.0, "autopilot": 0.0}
+    clock = time.thread_time
+
+    def timed(fn, key):
+        def wrapper(*a):
+            s = clock()
+            try:
+                return fn(*a)
+            finally:
+                spent[key] += clock() - s
+
+        return wrapper
+
+    parts = ((loop.model, "advance", "physics"), (loop.sensors, "sample", "sensors"),
+             (loop.ap, "step", "autopilot"))  # fmt: skip
+    for obj, name, key in parts:
+        setattr(obj, name, timed(getattr(obj, name), key))
+    n = 400
+    best = None
+    for _ in range(REPEATS):
+        for key in spent:
+            spent[key] = 0.0
+        t0 = clock()
+        loop.run(n / 400)
+        total = clock() - t0
+        harness = total - sum(spent.values())
+        if best is None or harness < best[0]:
+            best = (harness, total, dict(spent))
+    for obj, name, _ in parts:
+        delattr(obj, name)
+    harness, total, parts_s = best
+    print(f"\nin-process Loop cycle, best of {REPEATS} s of hover (CPU µs per cycle, timers on): "
+          f"{total / n * 1e6:.1f} total")  # fmt: skip
+    for key, s in parts_s.items():
+        print(f"  {key:<10}{s / n * 1e6:7.1f}")
+    print(f"  {'harness':<10}{harness / n * 1e6:7.1f}  (frame building, timers)")
+    assert harness > 0

@@ -9,13 +9,13 @@ import numpy as np
 
 from fcu.core import Autopilot, ParameterStore
 from fcu.core.sensors import (
-    BaroSample,
-    BatterySample,
-    GpsSample,
-    ImuSample,
-    MagSample,
-    SensorFrame,
-    TruthSample,
+    make_baro_sample,
+    make_battery_sample,
+    make_gps_sample,
+    make_imu_sample,
+    make_mag_sample,
+    make_sensor_frame,
+    make_truth_sample,
 )
 from sim.geo import CMAC_HOME, GeoPoint
 from sim.physics import VehicleModel, WindConfig, load_airframe
@@ -41,11 +41,17 @@ class Loop:
         self.params.set("COMPASS_DEC", math.atan2(float(f[1]), float(f[0])), save=False)
         self.frame = frame or ("+" if af.frame == "+" else "X")
         self.ap = Autopilot(self.params, frame=self.frame)
+        self._truth_on = self.params.get("AHRS_EKF_TYPE") == 10
+        self.params.subscribe(self._on_param_change)
         self.cmd = (0.0, 0.0, 0.0, 0.0)
         self.state = self.model.state()
         self.time_us = 0
         self.texts: list[tuple[int, str]] = []
         self.home = home
+
+    def _on_param_change(self, name: str, value: float) -> None:
+        if name == "AHRS_EKF_TYPE":
+            self._truth_on = value == 10
 
     def step(self) -> None:
         """One 2.5 ms control cycle: advance physics with the last command, sample, run fcu."""
@@ -57,29 +63,32 @@ class Loop:
         gps = None
         if r.gps_updated and r.gps is not None:
             g = r.gps
-            gps = GpsSample(g.measured_at_us, g.fix_type, g.lat_deg, g.lon_deg, g.alt_amsl_m,
-                            g.vel_ned_m_s, g.eph_m, g.epv_m, g.satellites)  # fmt: skip
+            gps = make_gps_sample(g.measured_at_us, g.fix_type, g.lat_deg, g.lon_deg,
+                                  g.alt_amsl_m, g.vel_ned_m_s, g.eph_m, g.epv_m,
+                                  g.satellites)  # fmt: skip
         truth = None
-        if self.params.get("AHRS_EKF_TYPE") == 10:
+        if self._truth_on:
             geo = self.sensors.frame.ned_to_geodetic(s.pos_ned_m)
-            truth = TruthSample(t, tuple(float(v) for v in s.q_wxyz),
-                                tuple(float(v) for v in s.omega_frd_rad_s), geo.lat_deg,
-                                geo.lon_deg, geo.alt_amsl_m, tuple(float(v) for v in s.vel_ned_m_s),
-                                tuple(float(v) for v in s.specific_force_frd_m_s2))  # fmt: skip
-        frame = SensorFrame(
-            t,
-            ImuSample(t, r.imu.accel_frd_m_s2, r.imu.gyro_frd_rad_s),
-            BaroSample(t, r.baro.pressure_pa, r.baro.temperature_c) if r.baro_updated else None,
-            MagSample(t, r.mag.field_frd_gauss) if r.mag_updated else None,
-            gps,
-            BatterySample(t, s.battery_voltage_v, s.battery_current_a, 100.0 * s.battery_soc)
-            if t % 100_000 == 0
-            else None,
-            truth,
-        )
+            truth = make_truth_sample(
+                t, tuple(float(v) for v in s.q_wxyz), tuple(float(v) for v in s.omega_frd_rad_s),
+                geo.lat_deg, geo.lon_deg, geo.alt_amsl_m, tuple(float(v) for v in s.vel_ned_m_s),
+                tuple(float(v) for v in s.specific_force_frd_m_s2),
+            )  # fmt: skip
+        # the samples are built positionally (fcu.core.sensors.make_*: no dataclass __init__)
+        baro = mag = battery = None
+        if r.baro_updated:
+            baro = make_baro_sample(t, r.baro.pressure_pa, r.baro.temperature_c)
+        if r.mag_updated:
+            mag = make_mag_sample(t, r.mag.field_frd_gauss)
+        if t % 100_000 == 0:
+            battery = make_battery_sample(t, s.battery_voltage_v, s.battery_current_a,
+                                          100.0 * s.battery_soc)  # fmt: skip
+        imu = make_imu_sample(t, r.imu.accel_frd_m_s2, r.imu.gyro_frd_rad_s)
+        frame = make_sensor_frame(t, imu, baro, mag, gps, battery, truth)
         out = self.ap.step(frame)
         self.cmd = out.motor_cmd_norm
-        self.texts.extend(self.ap.drain_statustext())
+        if self.ap.statustext_pending:
+            self.texts.extend(self.ap.drain_statustext())
 
     def run(self, seconds: float, each=None) -> None:
         """Step for `seconds` of sim time, calling `each(loop)` after every step if given."""

@@ -18,11 +18,13 @@ import numpy as np
 from numba import njit
 
 from fcu.core.control.attitude import sqrt_controller_jit
-from fcu.core.control.pid import Pid, PidStatus, pid_step
+from fcu.core.control.pid import Pid, PidStatus, pid_status, pid_step
+from fcu.core.frozen_build import positional_builder
 from fcu.core.geometry import GRAVITY_M_S2
 
 # gains array layout used by the kernel
 G_POS_P, G_SPEED_UP, G_SPEED_DN, G_ACCEL_MAX, G_ANGLE_BOOST = 0, 1, 2, 3, 4
+G_SIZE = 5
 
 HOVER_LEARN_TC_S = 2.0
 
@@ -60,6 +62,23 @@ class AltitudeControlStatus:
     throttle_hover: float
     vel: PidStatus
     accel: PidStatus
+
+
+_build_altitude_status = positional_builder(AltitudeControlStatus)
+
+
+@njit(cache=True)
+def hover_learn_step(throttle_hover: float, throttle_vertical: float, climb_rate_m_s: float,
+                     dt_s: float, hover_min: float, hover_max: float) -> float:  # fmt: skip
+    """One hover-throttle learning step (ArduCopter update_throttle_hover): the new
+    MOT_THST_HOVER, moved toward the throttle that holds height with a 2 s time constant,
+    unchanged while climbing or descending faster than 0.6 m/s."""
+    if abs(climb_rate_m_s) > 0.6:
+        return throttle_hover
+    alpha = dt_s / (dt_s + HOVER_LEARN_TC_S)
+    h = throttle_hover + alpha * (throttle_vertical - throttle_hover)
+    h = h if h < hover_max else hover_max  # max(min, min(max, h)), as Python's min/max
+    return h if h > hover_min else hover_min
 
 
 @njit(cache=True)
@@ -103,6 +122,7 @@ class AltitudeController:
         self._vel_pid = Pid()
         self._accel_pid = Pid()
         self.throttle_hover = throttle_hover
+        self._garr = np.zeros(G_SIZE)
         self.set_gains(gains)
         self.pos_sp_d_m = 0.0
         self.vel_ff_d = 0.0
@@ -115,9 +135,10 @@ class AltitudeController:
         """Apply new gains."""
         self._g = gains
         boost = 1.0 if gains.angle_boost else 0.0
-        self._garr = np.array(
-            [gains.pos_p, gains.speed_up_m_s, gains.speed_dn_m_s, gains.accel_max_m_s2, boost]
-        )
+        # in place: the array may be a view into a fused kernel's buffer (position_stage)
+        self._garr[:] = (
+            gains.pos_p, gains.speed_up_m_s, gains.speed_dn_m_s, gains.accel_max_m_s2, boost,
+        )  # fmt: skip
         self._vel_pid.set_gains(gains.vel_p, gains.vel_i, 0.0, imax=gains.vel_imax_m_s2)
         self._accel_pid.set_gains(
             gains.acc_p,
@@ -126,6 +147,11 @@ class AltitudeController:
             imax=gains.acc_imax,
             filt_e_hz=gains.acc_filt_e_hz,
         )
+
+    @property
+    def gains(self) -> AltitudeGains:
+        """The gains in use (`set_gains`)."""
+        return self._g
 
     def reset(self, pos_d_m: float, vel_d_m_s: float = 0.0) -> None:
         """Start holding `pos_d_m` (e.g. on mode entry); clears integrators."""
@@ -184,18 +210,14 @@ class AltitudeController:
         g = self._g
         if not g.hover_learn or abs(climb_rate_m_s) > 0.6:
             return
-        alpha = dt_s / (dt_s + HOVER_LEARN_TC_S)
-        h = self.throttle_hover + alpha * (throttle_vertical - self.throttle_hover)
-        self.throttle_hover = max(g.thr_hover_min, min(g.thr_hover_max, h))
+        self.throttle_hover = hover_learn_step(
+            self.throttle_hover, float(throttle_vertical), float(climb_rate_m_s), float(dt_s),
+            g.thr_hover_min, g.thr_hover_max,
+        )  # fmt: skip
 
     def status(self) -> AltitudeControlStatus:
         """Setpoints and PID terms."""
-        return AltitudeControlStatus(
-            self.pos_sp_d_m,
-            self._vel_sp,
-            self._accel_sp,
-            self.throttle,
-            self.throttle_hover,
-            self._vel_pid.status(),
-            self._accel_pid.status(),
-        )
+        return _build_altitude_status(
+            self.pos_sp_d_m, self._vel_sp, self._accel_sp, self.throttle, self.throttle_hover,
+            pid_status(self._vel_pid.s), pid_status(self._accel_pid.s),
+        )  # fmt: skip

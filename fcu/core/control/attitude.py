@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from fcu.core.frozen_build import positional_builder
 from fcu.core.geometry import Quat, Vec3
 from fcu.core.geometry_jit import quat_multiply, quat_normalize, quat_rotate, quat_rotate_inverse
 
@@ -65,6 +66,9 @@ class AttitudeControlStatus:
     q_sp: Quat
     error_frd_rad: Vec3
     rate_sp_frd_rad_s: Vec3
+
+
+_build_attitude_status = positional_builder(AttitudeControlStatus)
 
 
 @njit(cache=True)
@@ -157,6 +161,6 @@ class AttitudeController:
     def status(self) -> AttitudeControlStatus:
         """Last error and rate setpoint."""
         v = self.a.tolist()
-        return AttitudeControlStatus(
+        return _build_attitude_status(
             tuple(v[Q_SP : Q_SP + 4]), tuple(v[ERR : ERR + 3]), tuple(v[RATE_SP : RATE_SP + 3])
-        )  # type: ignore[arg-type]
+        )

@@ -27,6 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from fcu.core.frozen_build import positional_builder
+
 Vec4 = tuple[float, float, float, float]
 
 
@@ -49,6 +51,9 @@ class MixerOutput:
             or self.limit_throttle_lower
             or self.limit_throttle_upper
         )
+
+
+_build_mixer_output = positional_builder(MixerOutput)
 
 
 def _factors(frame: str) -> tuple[Vec4, Vec4, Vec4]:
@@ -188,9 +193,10 @@ class Mixer:
         v = self.m.tolist()
         if v[MIX_COUNT] != self._last_count:
             self._last_count = v[MIX_COUNT]
-            self._last = MixerOutput((v[THRUST], v[THRUST + 1], v[THRUST + 2], v[THRUST + 3]),
-                                     bool(v[LIM_RP]), bool(v[LIM_YAW]), bool(v[LIM_LO]),
-                                     bool(v[LIM_HI]))  # fmt: skip
+            self._last = _build_mixer_output(
+                (v[THRUST], v[THRUST + 1], v[THRUST + 2], v[THRUST + 3]), v[LIM_RP] != 0.0,
+                v[LIM_YAW] != 0.0, v[LIM_LO] != 0.0, v[LIM_HI] != 0.0,
+            )  # fmt: skip
         return self._last
 
     def mix(self, roll: float, pitch: float, yaw: float, throttle: float,

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from fcu.core.frozen_build import positional_builder
+
 _TWO_PI = 2.0 * math.pi
 
 # Layout of a PID's flat float64 state (gains first, then state), so numba kernels of the
@@ -127,13 +129,15 @@ class PidStatus:
     limited: bool
 
 
+_build_pid_status = positional_builder(PidStatus)
+
+
 def pid_status(s: np.ndarray) -> PidStatus:
-    """PidStatus of the PID stored in `s`."""
+    """PidStatus of the PID stored in `s` (one `tolist`, no dataclass __init__: the 50 Hz
+    internals snapshot builds seven of these)."""
     v = s.tolist()
-    return PidStatus(
-        target=v[TARGET_FILT], actual=v[MEAS], error=v[ERR_FILT], p=v[P_TERM], i=v[INTEGRAL],
-        d=v[D_TERM], ff=v[FF_TERM], output=v[LAST_OUTPUT], limited=bool(v[LIMITED]),
-    )  # fmt: skip
+    return _build_pid_status(v[TARGET_FILT], v[MEAS], v[ERR_FILT], v[P_TERM], v[INTEGRAL],
+                             v[D_TERM], v[FF_TERM], v[LAST_OUTPUT], v[LIMITED] != 0.0)  # fmt: skip
 
 
 def _gain_property(index: int, doc: str, *, drops_alphas: bool = False) -> property:

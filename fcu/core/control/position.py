@@ -18,11 +18,13 @@ import numpy as np
 from numba import njit
 
 from fcu.core.control.attitude import sqrt_controller_jit
-from fcu.core.control.pid import Pid, PidStatus, pid_step
+from fcu.core.control.pid import Pid, PidStatus, pid_status, pid_step
+from fcu.core.frozen_build import positional_builder
 from fcu.core.geometry import GRAVITY_M_S2
 
 # gains array layout (PositionGains in order, then the derived accel limit)
 G_POS_P, G_SPEED_MAX, G_ACCEL_LIMIT = 0, 1, 2
+G_SIZE = 3
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,6 +53,9 @@ class PositionControlStatus:
     pitch_sp_rad: float
     vel_n: PidStatus
     vel_e: PidStatus
+
+
+_build_position_status = positional_builder(PositionControlStatus)
 
 
 @njit(cache=True)
@@ -118,6 +123,7 @@ class PositionController:
     def __init__(self, gains: PositionGains) -> None:
         self._vn_pid = Pid()
         self._ve_pid = Pid()
+        self._garr = np.zeros(G_SIZE)
         self.set_gains(gains)
         self.pos_sp_ne_m = (0.0, 0.0)
         self.vel_ff_ne = (0.0, 0.0)
@@ -130,7 +136,8 @@ class PositionController:
     def set_gains(self, gains: PositionGains) -> None:
         """Apply new gains."""
         self._g = gains
-        self._garr = np.array([gains.pos_p, gains.speed_max_m_s, self.accel_limit_m_s2])
+        # in place: the array may be a view into a fused kernel's buffer (position_stage)
+        self._garr[:] = (gains.pos_p, gains.speed_max_m_s, self.accel_limit_m_s2)
         for pid in (self._vn_pid, self._ve_pid):
             pid.set_gains(
                 gains.vel_p, gains.vel_i, gains.vel_d,
@@ -203,12 +210,7 @@ class PositionController:
 
     def status(self) -> PositionControlStatus:
         """Setpoints and PID terms."""
-        return PositionControlStatus(
-            self.pos_sp_ne_m,
-            self._vel_sp,
-            self._accel_sp,
-            self._roll,
-            self._pitch,
-            self._vn_pid.status(),
-            self._ve_pid.status(),
-        )
+        return _build_position_status(
+            self.pos_sp_ne_m, self._vel_sp, self._accel_sp, self._roll, self._pitch,
+            pid_status(self._vn_pid.s), pid_status(self._ve_pid.s),
+        )  # fmt: skip

@@ -11,7 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from fcu.core.control.pid import Pid, PidStatus, pid_reset, pid_step
+from fcu.core.control.pid import Pid, PidStatus, pid_reset, pid_status, pid_step
+from fcu.core.frozen_build import positional_builder
 from fcu.core.geometry import Vec3
 
 
@@ -36,6 +37,9 @@ class RateControlStatus:
     roll: PidStatus
     pitch: PidStatus
     yaw: PidStatus
+
+
+_build_rate_status = positional_builder(RateControlStatus)
 
 
 @njit(cache=True)
@@ -71,6 +75,11 @@ class RateController:
         self._roll, self._pitch, self._yaw = Pid(), Pid(), Pid()
         self.set_gains(roll, pitch, yaw)
         self.torque = np.zeros(3)  # last normalised torque (roll, pitch, yaw)
+
+    @property
+    def pids(self) -> tuple[Pid, Pid, Pid]:
+        """The roll, pitch and yaw PIDs."""
+        return self._roll, self._pitch, self._yaw
 
     @property
     def pid_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -119,4 +128,5 @@ class RateController:
 
     def status(self) -> RateControlStatus:
         """PID terms of the last update."""
-        return RateControlStatus(self._roll.status(), self._pitch.status(), self._yaw.status())
+        return _build_rate_status(pid_status(self._roll.s), pid_status(self._pitch.s),
+                                  pid_status(self._yaw.s))  # fmt: skip

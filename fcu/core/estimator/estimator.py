@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from itertools import product
 
 import numpy as np
-from numba import njit
+from numba import boolean, float64, njit, types
 
 from fcu.core import geometry_jit as gj
 from fcu.core.control.pid import lowpass_alpha
@@ -39,6 +39,7 @@ from fcu.core.geometry import (
     quat_to_euler,
     tilt_rad,
 )
+from fcu.core.kernel_entry import entry_point
 from fcu.core.sensors import SensorFrame
 
 _NAN = float("nan")
@@ -52,6 +53,13 @@ GYRO, ACCEL, GYRO_FILT, GPS_ACCEL, GYRO_HZ, ORIGIN_SET, LAT0, LON0, ALT0, ACCEL_
     0, 3, 6, 9, 12, 13, 14, 15, 16, 17,
 )  # fmt: skip
 EST_SIZE = 20
+# One buffer holds the attitude filter's, the position filter's and the Estimator's own arrays
+# (views into it), so the 400 Hz kernel takes one state array (each array argument costs the
+# call ~0.15 µs to unbox) plus the position history ring.
+O_ATT = 0
+O_PF = O_ATT + att_layout.ATT_FILTER_SIZE
+O_EST = O_PF + pos_layout.PF_SIZE
+STATE_SIZE = O_EST + EST_SIZE
 HORIZ_POS_MAX_VAR_M2 = HORIZ_POS_MAX_STD_M**2
 # Health flags are a handful of bools: one shared NavHealth per combination, none built per
 # step, indexed by the flags as bits (attitude 1, horiz 2, vert 4, gps 8, mag 16).
@@ -64,11 +72,11 @@ _P, _V, _B, _P00 = pos_layout.P, pos_layout.V, pos_layout.B, pos_layout.P00
 @njit(cache=True)
 def estimator_outputs(att: np.ndarray, pf: np.ndarray, s: np.ndarray, time_us: float,
                       imu_used: float, field_used: float) -> tuple:  # fmt: skip
-    """The numbers a NavState needs, as one float tuple: q (4), euler (3), ω (3), pos (3),
-    vel (3), kinematic accel NED (3), lat, lon, alt, N/E position variances, initialised, age,
-    the two flags passed through, cos(tilt) (as cos(geometry.tilt_rad(q))). Propagates the
-    N/E covariance to `time_us` (for the
-    health check)."""
+    """The numbers a NavState needs: the tuples q (4), euler (3), ω (3), pos (3), vel (3),
+    kinematic accel NED (3) as NavState holds them, then the floats lat, lon, alt, N/E position
+    variances, initialised, age, the two flags passed through, cos(tilt) (as
+    cos(geometry.tilt_rad(q))). Propagates the N/E covariance to `time_us` (for the health
+    check)."""
     n, e, d = pf[0:AXIS_SIZE], pf[AXIS_SIZE : 2 * AXIS_SIZE], pf[2 * AXIS_SIZE : 3 * AXIS_SIZE]
     qw, qx, qy, qz = att[_A_Q], att[_A_Q + 1], att[_A_Q + 2], att[_A_Q + 3]
     roll, pitch, yaw = gj.quat_to_euler(qw, qx, qy, qz)
@@ -82,23 +90,35 @@ def estimator_outputs(att: np.ndarray, pf: np.ndarray, s: np.ndarray, time_us: f
     axis_propagate(n, time_us)
     axis_propagate(e, time_us)
     return (
-        qw, qx, qy, qz, roll, pitch, yaw, s[GYRO_FILT], s[GYRO_FILT + 1], s[GYRO_FILT + 2],
-        pn, pe, d[_P], vn, ve, d[_V], s[ACCEL_NED], s[ACCEL_NED + 1], s[ACCEL_NED + 2],
+        (qw, qx, qy, qz), (roll, pitch, yaw), (s[GYRO_FILT], s[GYRO_FILT + 1], s[GYRO_FILT + 2]),
+        (pn, pe, d[_P]), (vn, ve, d[_V]), (s[ACCEL_NED], s[ACCEL_NED + 1], s[ACCEL_NED + 2]),
         lat, lon, alt,
         n[_P00], e[_P00], att[_A_INIT], att[_A_AGE], imu_used, field_used,
         math.cos(math.acos(gj.clamp(1.0 - 2.0 * (qx * qx + qy * qy), -1.0, 1.0))),
     )  # fmt: skip
 
 
-@njit(cache=True)
-def estimator_step(att: np.ndarray, pf: np.ndarray, hist: np.ndarray, s: np.ndarray,
-                   time_us: float, has_imu: bool, gx: float, gy: float, gz: float, ax: float,
-                   ay: float, az: float, has_mag: bool, mx: float, my: float, mz: float,
-                   dt_s: float, baro_fuse: bool, baro_d_m: float, baro_var: float,
-                   baro_reset: bool) -> tuple:  # fmt: skip
+_A = float64[::1]
+_F, _B3 = float64, types.UniTuple(float64, 3)
+# explicit signature: one specialisation, called through its entry point (kernel_entry)
+_STEP_SIGNATURE = types.Tuple(
+    (types.UniTuple(float64, 4), _B3, _B3, _B3, _B3, _B3) + (float64,) * 10
+)(
+    _A, float64[:, ::1], _F, boolean, _F, _F, _F, _F, _F, _F, boolean, _F, _F, _F, _F, boolean,
+    _F, _F, boolean,
+)  # fmt: skip
+
+
+@njit(_STEP_SIGNATURE, cache=True)
+def estimator_step(state: np.ndarray, hist: np.ndarray, time_us: float, has_imu: bool,
+                   gx: float, gy: float, gz: float, ax: float, ay: float, az: float,
+                   has_mag: bool, mx: float, my: float, mz: float, dt_s: float, baro_fuse: bool,
+                   baro_d_m: float, baro_var: float, baro_reset: bool) -> tuple:  # fmt: skip
     """The 400 Hz estimator: IMU (rad/s, m/s² FRD) and compass into the attitude filter, gyro
     low-pass, NED acceleration into the position filter's prediction, barometer height
-    (`baro_d_m`, NED down, variance m²) fused; returns `estimator_outputs` (before GPS)."""
+    (`baro_d_m`, NED down, variance m²) fused; returns `estimator_outputs` (before GPS).
+    `state` is the packed buffer (O_ATT attitude filter, O_PF position filter, O_EST own)."""
+    att, pf, s = state[O_ATT:O_PF], state[O_PF:O_EST], state[O_EST:]
     imu_used = 0.0
     if (
         has_imu and math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gz)
@@ -140,6 +160,9 @@ def estimator_step(att: np.ndarray, pf: np.ndarray, hist: np.ndarray, s: np.ndar
     return estimator_outputs(att, pf, s, time_us, imu_used, field_used)
 
 
+_estimator_step = entry_point(estimator_step)
+
+
 @dataclass(frozen=True, slots=True)
 class EstimatorConfig:
     """Estimator parameters in SI."""
@@ -176,11 +199,14 @@ class Estimator:
 
     def __init__(self, config: EstimatorConfig) -> None:
         self.cfg = config
+        self._state = np.zeros(STATE_SIZE)
         self.attitude = AttitudeFilter(
-            config.ahrs_rp_p, config.ahrs_yaw_p, config.ahrs_gyro_bias_i, config.declination_rad
-        )
-        self.position = PositionFilter(config.accel_noise_m_s2, config.accel_bias_noise_m_s3)
-        self._s = np.zeros(EST_SIZE)
+            config.ahrs_rp_p, config.ahrs_yaw_p, config.ahrs_gyro_bias_i, config.declination_rad,
+            buf=self._state[O_ATT:O_PF],
+        )  # fmt: skip
+        self.position = PositionFilter(config.accel_noise_m_s2, config.accel_bias_noise_m_s3,
+                                       buf=self._state[O_PF:O_EST])  # fmt: skip
+        self._s = self._state[O_EST:]
         self._s[ACCEL + 2] = -GRAVITY_M_S2
         self._s[GYRO_HZ] = config.gyro_filter_hz
         self._origin: tuple[float, float, float] | None = None
@@ -195,8 +221,7 @@ class Estimator:
         self._gps_accel: Vec3 = (0.0, 0.0, 0.0)
         self._gps_accel_set = False  # _gps_accel is not all zero
         # the kernels' state arrays (updated in place, never replaced)
-        self._att_a = self.attitude.a
-        self._pf_f, self._pf_hist = self.position.f, self.position.hist
+        self._pf_hist = self.position.hist
         self.gps_fix_type = 0
         self.gps_satellites = 0
         self.baro_alt_m = _NAN
@@ -286,14 +311,13 @@ class Estimator:
                 baro_fuse = True
                 baro_d = -(h - self._baro_ref_m)
             self._last_baro_us = t
-        out = estimator_step(
-            self._att_a, self._pf_f, self._pf_hist, self._s, float(t), has_imu, g0, g1, g2, a0,
-            a1, a2, has_mag, m0, m1, m2, float(dt_s), baro_fuse, baro_d,
-            self.cfg.baro_noise_m**2, baro_reset,
+        out = _estimator_step(
+            self._state, self._pf_hist, float(t), has_imu, g0, g1, g2, a0, a1, a2, has_mag, m0,
+            m1, m2, float(dt_s), baro_fuse, baro_d, self.cfg.baro_noise_m**2, baro_reset,
         )  # fmt: skip
-        if out[26]:
+        if out[13]:
             self._last_imu_us = t
-        if out[27]:
+        if out[14]:
             self._last_mag_us = t
         # --- GPS ---
         if gps is not None:
@@ -302,8 +326,8 @@ class Estimator:
         if gps_good:
             self._fuse_gps(frame, gps)  # type: ignore[arg-type]
             out = estimator_outputs(self.attitude.a, self.position.f, self._s, float(t),
-                                    out[26], out[27])  # fmt: skip
-        self.tilt_cos = out[28]
+                                    out[13], out[14])  # fmt: skip
+        self.tilt_cos = out[15]
         self.state = self._build_state(t, out)
         return self.state
 
@@ -387,11 +411,11 @@ class Estimator:
         horiz_ok = (
             imu_ok and origin is not None
             and t - self._last_gps_fused_us <= GPS_TIMEOUT_US
-            and out[22] < HORIZ_POS_MAX_VAR_M2 and out[23] < HORIZ_POS_MAX_VAR_M2
+            and out[9] < HORIZ_POS_MAX_VAR_M2 and out[10] < HORIZ_POS_MAX_VAR_M2
         )  # fmt: skip
         bits = 0
         if imu_ok:
-            if out[24] and out[25] >= ATTITUDE_SETTLE_S:
+            if out[11] and out[12] >= ATTITUDE_SETTLE_S:
                 bits = 1
             if horiz_ok:
                 bits |= 2
@@ -404,8 +428,8 @@ class Estimator:
         if t - self._last_mag_us <= SENSOR_TIMEOUT_US:
             bits |= 16
         return make_nav_state(
-            t, out[0:4], out[4:7], out[7:10], out[10:13], out[13:16], out[16:19], out[19],
-            out[20], out[21], origin is not None, _HEALTH[bits],
+            t, out[0], out[1], out[2], out[3], out[4], out[5], out[6], out[7], out[8],
+            origin is not None, _HEALTH[bits],
         )  # fmt: skip
 
     # ------------------------------------------------------------------------------------------

@@ -456,14 +456,13 @@ class AutoMode(FlightMode):
             d = self._dest
             ctx.pos_ctl.set_pos_target((d[0], d[1]))
             ctx.alt_ctl.set_pos_target(d[2])
-        roll, pitch = ctx.run_position(dt_s)
+        roll, pitch, thr = ctx.run_position_altitude(dt_s)
         if ctx.landed:
             roll = pitch = 0.0
         if self._yaw_target is not None:
             yaw = self.slew_yaw(self._yaw_target, self._yaw_rate, dt_s)
         else:
             yaw = self.advance_yaw(0.0, dt_s)
-        thr = ctx.run_altitude(dt_s)
         if self.state is _ACTIVE:
             self._verify_nav(dt_s)
         return Setpoints(roll, pitch, yaw, 0.0, thr, spool_up=True)

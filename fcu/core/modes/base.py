@@ -14,6 +14,7 @@ from fcu.core.commands import PilotInput
 from fcu.core.config import FcuConfig
 from fcu.core.control.altitude import AltitudeController
 from fcu.core.control.position import PositionController
+from fcu.core.control.position_stage import run_position_altitude
 from fcu.core.estimator.navstate import NavState
 from fcu.core.geometry import Quat, Vec3
 
@@ -114,11 +115,16 @@ class ModeContext:
         return home_d - self.nav.pos_ned_m[2]
 
     def follow_track(self, pos_ned_m: Vec3, vel_ned_m_s: Vec3, accel_ned_m_s2: Vec3) -> None:
-        """Targets from a moving track point: position, velocity and acceleration feed-forward."""
-        self.pos_ctl.set_pos_target((pos_ned_m[0], pos_ned_m[1]), (vel_ned_m_s[0], vel_ned_m_s[1]))
-        self.pos_ctl.accel_ff_ne = (accel_ned_m_s2[0], accel_ned_m_s2[1])
-        self.alt_ctl.set_pos_target(pos_ned_m[2], vel_ned_m_s[2])
-        self.alt_ctl.accel_ff_d = accel_ned_m_s2[2]
+        """Targets from a moving track point: position, velocity and acceleration feed-forward
+        (what `set_pos_target` on both controllers and then the accel feed-forwards would set;
+        assigned directly: this runs every cycle of a GUIDED go-to, an AUTO leg or RTL)."""
+        pos_ctl, alt_ctl = self.pos_ctl, self.alt_ctl
+        pos_ctl.pos_sp_ne_m = (pos_ned_m[0], pos_ned_m[1])
+        pos_ctl.vel_ff_ne = (vel_ned_m_s[0], vel_ned_m_s[1])
+        pos_ctl.accel_ff_ne = (accel_ned_m_s2[0], accel_ned_m_s2[1])
+        alt_ctl.pos_sp_d_m = pos_ned_m[2]
+        alt_ctl.vel_ff_d = vel_ned_m_s[2]
+        alt_ctl.accel_ff_d = accel_ned_m_s2[2]
 
     def run_altitude(self, dt_s: float) -> float:
         """Run the z controller on the current estimate; returns collective throttle."""
@@ -126,6 +132,17 @@ class ModeContext:
         return self.alt_ctl.update(
             nav.pos_ned_m[2], nav.vel_ned_m_s[2], nav.accel_ned_m_s2[2], self.tilt_cos, dt_s,
             limit_lower=self.limit_lower, limit_upper=self.limit_upper,
+        )  # fmt: skip
+
+    def run_position_altitude(self, dt_s: float) -> tuple[float, float, float]:
+        """Run the xy then the z controller in one kernel call (position_stage); returns
+        (roll, pitch) setpoints in rad and the collective throttle, as `run_position` followed
+        by `run_altitude` would."""
+        nav = self.nav
+        return run_position_altitude(
+            self.pos_ctl, self.alt_ctl, nav.pos_ned_m, nav.vel_ned_m_s, nav.accel_ned_m_s2,
+            nav.euler_rad[2], self.tilt_cos, dt_s, limit_lower=self.limit_lower,
+            limit_upper=self.limit_upper,
         )  # fmt: skip
 
     def run_position(self, dt_s: float) -> tuple[float, float]:

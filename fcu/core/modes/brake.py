@@ -29,7 +29,6 @@ class BrakeMode(FlightMode):
         if not ctx.armed or ctx.landed:
             return self.ground_idle()
         ctx.pos_ctl.set_vel_target((0.0, 0.0), dt_s, ctx.pos_ctl.accel_limit_m_s2 * 0.7)
-        roll, pitch = ctx.run_position(dt_s)
         ctx.alt_ctl.set_climb_rate(0.0, dt_s)
-        thr = ctx.run_altitude(dt_s)
+        roll, pitch, thr = ctx.run_position_altitude(dt_s)
         return Setpoints(roll, pitch, self.yaw_sp_rad, 0.0, thr, spool_up=True)

@@ -387,17 +387,16 @@ class GuidedMode(FlightMode):
                                                 ctx.alt_ctl.pos_sp_d_m))  # fmt: skip
                 pos, vel = track.advance(dt_s, hold=lag > 10.0)
                 ctx.follow_track(pos, vel, track.accel_ned_m_s2)
-                if track.done and sub is _TAKEOFF:
+                if sub is _TAKEOFF and track.done:
                     self.submode = _POSITION
             else:
                 tp = self._target_pos
                 ctx.pos_ctl.set_pos_target((tp[0], tp[1]))
                 ctx.alt_ctl.set_pos_target(tp[2])
-        roll, pitch = ctx.run_position(dt_s)
+        roll, pitch, thr = ctx.run_position_altitude(dt_s)
         if ctx.landed and sub is _TAKEOFF:
             roll = pitch = 0.0  # no lean before lift-off
         yaw, yaw_rate = self._yaw(dt_s)
-        thr = ctx.run_altitude(dt_s)
         return Setpoints(roll, pitch, yaw, yaw_rate, thr, spool_up=True)
 
     def _run_attitude(self, dt_s: float) -> Setpoints:

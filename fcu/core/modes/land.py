@@ -21,13 +21,13 @@ def run_landing(mode: FlightMode, dt_s: float, *, hold_position: bool) -> Setpoi
     if ctx.landed:
         ctx.request_disarm("landed")
         return mode.ground_idle()
+    ctx.alt_ctl.set_climb_rate(-land_descent_rate(ctx), dt_s)
     if hold_position:
         ctx.pos_ctl.set_vel_target((0.0, 0.0), dt_s, ctx.cfg.wp_accel_m_s2)
-        roll, pitch = ctx.run_position(dt_s)
+        roll, pitch, thr = ctx.run_position_altitude(dt_s)
     else:
         roll, pitch = mode.pilot_lean_angles()
-    ctx.alt_ctl.set_climb_rate(-land_descent_rate(ctx), dt_s)
-    thr = ctx.run_altitude(dt_s)
+        thr = ctx.run_altitude(dt_s)
     return Setpoints(roll, pitch, mode.yaw_sp_rad, 0.0, thr, spool_up=True)
 
 

@@ -39,9 +39,8 @@ class LoiterMode(FlightMode):
         sticks = abs(p.pitch) > 0.02 or abs(p.roll) > 0.02
         accel = cfg.loiter_accel_m_s2 if sticks else cfg.loiter_brake_accel_m_s2 * 2.0
         ctx.pos_ctl.set_vel_target((vn, ve), dt_s, accel)
-        roll, pitch = ctx.run_position(dt_s)
+        ctx.alt_ctl.set_climb_rate(climb, dt_s)
+        roll, pitch, thr = ctx.run_position_altitude(dt_s)
         yaw_rate = self.pilot_yaw_rate()
         yaw = self.advance_yaw(yaw_rate, dt_s)
-        ctx.alt_ctl.set_climb_rate(climb, dt_s)
-        thr = ctx.run_altitude(dt_s)
         return Setpoints(roll, pitch, yaw, yaw_rate, thr, spool_up=True)

@@ -81,8 +81,7 @@ class RtlMode(FlightMode):
         sp = (ctx.pos_ctl.pos_sp_ne_m[0], ctx.pos_ctl.pos_sp_ne_m[1], ctx.alt_ctl.pos_sp_d_m)
         pos, vel = self._track.advance(dt_s, hold=math.dist(nav.pos_ned_m, sp) > 10.0)
         ctx.follow_track(pos, vel, self._track.accel_ned_m_s2)
-        roll, pitch = ctx.run_position(dt_s)
-        thr = ctx.run_altitude(dt_s)
+        roll, pitch, thr = ctx.run_position_altitude(dt_s)
         return Setpoints(roll, pitch, self.yaw_sp_rad, 0.0, thr, spool_up=True)
 
     def run(self, dt_s: float) -> Setpoints:

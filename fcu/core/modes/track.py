@@ -97,6 +97,6 @@ class LineTrack:
         else:
             self._v = 0.0
             self._a = 0.0
-        d = self._dir
-        vel = (d[0] * self._v, d[1] * self._v, d[2] * self._v)
-        return self.position, vel
+        d, s, v, p0 = self._dir, self._s, self._v, self.start
+        return (p0[0] + d[0] * s, p0[1] + d[1] * s, p0[2] + d[2] * s), (d[0] * v, d[1] * v,
+                                                                        d[2] * v)  # fmt: skip

@@ -8,7 +8,7 @@ import pytest
 from fcu.core import ParameterStore
 from fcu.core.autopilot import Autopilot
 from fcu.core.control.mixer import throttle_avg_max
-from fcu.core.control.output_stage import output_stage
+from fcu.core.control.output_stage import output_stage, pack_inner_state
 from fcu.core.geometry import quat_from_euler
 
 
@@ -21,10 +21,13 @@ def _controllers():
 def test_output_stage_matches_the_classes_step_by_step(seed):
     rng = np.random.default_rng(seed)
     a_att, a_rate, a_mix, a_mot, a_land, alt = _controllers()
-    b_att, b_rate, b_mix, b_mot, b_land, _ = _controllers()
+    b_att, b_rate, b_mix, b_mot, b_land, b_alt = _controllers()
+    packed = pack_inner_state(a_att, a_rate, a_mix, a_mot, a_land)  # a_*'s arrays: views now
     hover = alt.throttle_hover
+    g = alt.gains
     dt = 0.0025
     worst = 0.0
+    learned = False
     for k in range(1500):
         q = quat_from_euler(*rng.normal(0.0, 0.3, 3))
         euler_sp = tuple(float(v) for v in rng.normal(0.0, 0.3, 3))
@@ -37,12 +40,12 @@ def test_output_stage_matches_the_classes_step_by_step(seed):
         flying = armed and k % 200 > 10
         relax = not flying or k % 97 == 0
         mix_ratio = (0.1, 0.5, 0.9)[k % 3]
+        learn = k % 5 != 0
+        tilt_cos = (1.0, 0.99, 0.98)[k % 3]
         # the fused kernel
-        r_pid, p_pid, y_pid = a_rate.pid_arrays
         out = output_stage(
-            a_att.a, r_pid, p_pid, y_pid, a_rate.torque, a_mix.m, a_mot.o, *q, True,
-            *euler_sp, 0.0, yaw_ff, *omega, dt, throttle, armed, flying, relax, a_land.d, hover,
-            *accel, vel_d, mix_ratio,
+            packed, *q, True, *euler_sp, 0.0, yaw_ff, *omega, dt, throttle, armed, flying, relax,
+            hover, *accel, vel_d, mix_ratio, learn, tilt_cos, g.thr_hover_min, g.thr_hover_max,
         )  # fmt: skip
         # the classes, in the order the Autopilot used to call them
         rate_sp = b_att.update(q, quat_from_euler(*euler_sp), yaw_ff)
@@ -59,23 +62,31 @@ def test_output_stage_matches_the_classes_step_by_step(seed):
             spooled_up=int(b_mot.spool_state) == 3, limit_lower=mix.limit_throttle_lower,
             accel_ned_m_s2=accel, vel_d_m_s=vel_d, dt_s=dt,
         )  # fmt: skip
+        # the Autopilot's hover learning, as it ran after the classes
+        before = b_alt.throttle_hover
+        if learn and int(b_mot.spool_state) == 3 and not landed and tilt_cos > 0.985:
+            b_alt.learn_hover(throttle * tilt_cos, -vel_d, dt)
         expected = (*cmds, float(mix.limit_throttle_lower), float(mix.limit_throttle_upper),
-                    float(b_mot.spool_state), float(landed))  # fmt: skip
+                    float(b_mot.spool_state), float(landed), b_alt.throttle_hover)  # fmt: skip
+        learned = learned or b_alt.throttle_hover != before
+        b_alt.throttle_hover = hover  # both sides start each cycle from the same hover
         worst = max(worst, max(abs(x - y) for x, y in zip(out, expected, strict=True)))
     assert worst <= 1e-12
+    assert learned  # the hover-learning branch ran
     assert a_rate.status() == b_rate.status() and a_land.landed == b_land.landed
 
 
 def test_output_stage_with_a_quaternion_setpoint_holds_a_level_hover():
     att, rate, mix, mot, land, alt = _controllers()
-    r_pid, p_pid, y_pid = rate.pid_arrays
+    packed = pack_inner_state(att, rate, mix, mot, land)
     for _ in range(800):  # spooled up, level, at the setpoint: equal motors at hover thrust
         out = output_stage(
-            att.a, r_pid, p_pid, y_pid, rate.torque, mix.m, mot.o, 1.0, 0.0, 0.0, 0.0, False,
-            1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0025, alt.throttle_hover, True, True, False,
-            land.d, alt.throttle_hover, 0.0, 0.0, 0.0, 0.0, 0.5,
+            packed, 1.0, 0.0, 0.0, 0.0, False, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0025,
+            alt.throttle_hover, True, True, False, alt.throttle_hover, 0.0, 0.0, 0.0, 0.0, 0.5,
+            False, 1.0, 0.125, 0.6875,
         )  # fmt: skip
     cmds = out[:4]
     assert max(cmds) - min(cmds) < 1e-12 and 0.2 < cmds[0] < 0.8
     assert out[6] == 3.0 and out[7] == 0.0  # THROTTLE_UNLIMITED, not landed
+    assert out[8] == alt.throttle_hover  # no learning asked for: hover unchanged
     assert math.isclose(mix.last.thrust_norm[0], alt.throttle_hover, rel_tol=1e-12)

@@ -80,26 +80,7 @@ class FrameDecoder:
             payload += bytes(layout.size - mlen)  # MAVLink 2 trims trailing zero bytes
         elif mlen > layout.size:
             payload = payload[: layout.size]
-        t = layout.unpack(payload)
-        fields: dict[str, Any] = {
-            "header": {"sysid": raw[5], "compid": raw[6], "seq": raw[4], "msgid": msgid}
-        }
-        for name, at, length, kind in layout.fields:
-            if kind == _SCALAR:
-                fields[name] = t[at]
-            elif kind == _REAL:
-                value = t[at]
-                fields[name] = value if value - value == 0.0 else None  # NaN/inf -> null
-            elif kind == _TEXT:
-                # as pymavlink's generated constructors: up to the first NUL, ASCII
-                fields[name] = t[at].split(b"\x00", 1)[0].decode("ascii", "replace")
-            elif kind == _INTS:
-                fields[name] = list(t[at : at + length])
-            elif kind == _REALS:
-                fields[name] = [v if v - v == 0.0 else None for v in t[at : at + length]]
-            else:
-                fields[name] = None  # redacted
-        return layout.name, fields
+        return layout.name, layout.fields_of(layout.unpack(payload), raw)
 
     def decode_pymavlink(self, raw: bytes) -> tuple[str, dict[str, Any]]:
         """The reference path: pymavlink's own decode of the frame (any version, any id)."""
@@ -149,9 +130,13 @@ _UNBUILT = object()
 
 class _Layout:
     """How one message id's unpacked struct tuple maps to its fields (pymavlink's tables:
-    `orders` gives each declared field's wire position, `lengths` its item count)."""
+    `orders` gives each declared field's wire position, `lengths` its item count).
 
-    __slots__ = ("crc_extra", "fields", "name", "size", "unpack")
+    `fields_of(values, raw)` builds the decoded dict in one generated expression per message
+    type (no loop over the fields, no branch per field kind): the worker decodes every frame
+    of a flight, so this is its hottest Python (bench_logs: lean vs pymavlink)."""
+
+    __slots__ = ("crc_extra", "fields", "fields_of", "name", "size", "unpack")
 
     def __init__(self, cls: type) -> None:
         self.name = cls.msgname
@@ -174,11 +159,40 @@ class _Layout:
                 kind = _REALS if real else _INTS
             fields.append((fname, at, length, kind))
         self.fields = tuple(fields)
+        self.fields_of = _fields_function(cls.id, self.fields)
 
     @classmethod
     def build(cls, msgid: int) -> _Layout | None:
         msg_cls = mavlink.mavlink_map.get(msgid)
         return None if msg_cls is None else cls(msg_cls)
+
+
+def _field_expression(at: int, length: int, kind: int) -> str:
+    """Python source of one field's decoded value from the unpacked tuple `t`."""
+    if kind == _SCALAR:
+        return f"t[{at}]"
+    if kind == _REAL:  # NaN/inf -> null (x - x is 0.0 only for finite x)
+        return f"v if (v := t[{at}]) - v == 0.0 else None"
+    if kind == _TEXT:  # as pymavlink's generated constructors: up to the first NUL, ASCII
+        return f"t[{at}].split(b'\\x00', 1)[0].decode('ascii', 'replace')"
+    if kind == _INTS:
+        return f"list(t[{at}:{at + length}])"
+    if kind == _REALS:
+        return f"[x if x - x == 0.0 else None for x in t[{at}:{at + length}]]"
+    return "None"  # redacted
+
+
+def _fields_function(msgid: int, fields: tuple[tuple[str, int, int, int], ...]):
+    """A function (unpacked tuple, raw frame) -> decoded dict for one message type, compiled
+    from the field table (names are pymavlink's identifiers, so the source is well formed)."""
+    items = [
+        f"'header': {{'sysid': raw[5], 'compid': raw[6], 'seq': raw[4], 'msgid': {int(msgid)}}}"
+    ]
+    items += [f"{name!r}: {_field_expression(at, n, kind)}" for name, at, n, kind in fields]
+    source = "def fields_of(t, raw):\n    return {" + ", ".join(items) + "}\n"
+    namespace: dict[str, Any] = {}
+    exec(compile(source, f"<mavlink_json {msgid}>", "exec"), namespace)
+    return namespace["fields_of"]
 
 
 def _field_schema(ctype: str, length: int) -> dict[str, Any]:

@@ -273,8 +273,9 @@ def _chunks_intact(f, chunk_indexes) -> bool:
 
     Why: bytes zeroed or flipped inside a chunk leave the summary and footer intact, and the
     mcap reader then skips the garbage as "unknown records" - fewer messages with no error.
-    Each chunk must sit where its index says, decompress to its declared size, and match its
-    CRC-32 (or, if the writer left the CRC at 0, walk cleanly record by record to its end).
+    Each chunk must sit where its index says, agree with its index on compression and sizes,
+    decompress to its declared size, and match its CRC-32 (or, if the writer left the CRC at
+    0, walk cleanly record by record to its end).
     """
     for ci in chunk_indexes:
         f.seek(ci.chunk_start_offset)
@@ -285,6 +286,12 @@ def _chunks_intact(f, chunk_indexes) -> bool:
         if length + 9 != ci.chunk_length:
             return False
         chunk = Chunk.read(ReadDataStream(f))
+        if (chunk.compression, chunk.uncompressed_size, len(chunk.data)) != (
+            ci.compression,
+            ci.uncompressed_size,
+            ci.compressed_size,
+        ):  # a zeroed chunk header (no compression, size 0, CRC 0) would pass the checks below
+            return False
         data = _decompress(chunk.compression, chunk.data, chunk.uncompressed_size)
         if data is None or len(data) != chunk.uncompressed_size:
             return False
@@ -406,6 +413,10 @@ def _parse_chunk(
     p += clen
     (rlen,) = _U64.unpack_from(body, p)
     p += 8
+    if not truncated and p + rlen != len(body):  # a whole chunk's records fill it exactly
+        reason = "chunk records do not fill the chunk (corrupt header)"
+        scan.damage.append(Damage(offset, declared + 9, reason, t0, t1))
+        return True
     records = body[p : p + rlen]
     complete = not truncated and len(records) == rlen
     try:

@@ -369,22 +369,23 @@ class FlightRecorder:
 
     def controllers(self, time_us: int, topics: Mapping[str, Any]) -> None:
         """Several controllers' internals of one instant -> /fcu/<name> each, as `controller`
-        per item, in one snapshot: one JSON encoding and one queued record for all of them
-        (the fcu's 50 Hz internals: ~8 topics), split into topics by the sink."""
+        per item, in one snapshot: one queued record for all of them (the fcu's 50 Hz
+        internals: ~8 topics of nested dataclasses), each topic's JSON made here by orjson,
+        so the worker writes it as it is (no parsing and re-encoding there)."""
         if type(topics) is not dict:
             if not isinstance(topics, Mapping):
                 raise TypeError(f"topics must be a mapping, got {type(topics).__name__}")
             topics = dict(topics)
-        clean = {}
+        t = _check_time(time_us)
+        blobs = []
         for name, values in topics.items():
             if type(values) is not dict and not (
                 isinstance(values, Mapping) or hasattr(values, "__dataclass_fields__")
             ):
                 raise TypeError(f"values of {name!r} must be a mapping, got "
                                 f"{type(values).__name__}")  # fmt: skip
-            clean[self._topic_name(name)] = values
-        blob = _mapping(clean, "topics")
-        self._put((OP_CONTROLLERS, _check_time(time_us), len(clean), blob))
+            blobs.append((self._topic_name(name), _mapping(values, "values")))
+        self._put((OP_CONTROLLERS, t, len(blobs), tuple(blobs)))
 
     def _topic_name(self, name: Any) -> str:
         """A controller topic name, checked once per name."""

@@ -6,6 +6,9 @@ answered on stdout with one frame holding the stats dict. The chunk is closed at
 per ``flush_interval_s`` of wall time while data arrives. At end of input (parent closed the
 pipe, or died) the file is finished with its summary and footer.
 
+Each wait takes everything the pipe holds into memory, so the recording process keeps no
+backlog of its own while this one is busy (what it holds is lost if it is SIGKILLed).
+
 Load shedding: while more than ``decode_shed_bytes`` of input wait (in the pipe and read but
 not yet applied), the worker is behind the flight, and a batch's MAVLink frames are written
 raw only, without their /mavlink/decoded/* JSON (counted in the stats' ``shed``).
@@ -27,6 +30,8 @@ import time
 from logs.sink import DECODE_SHED_BYTES, OP_FLUSH, OP_STATS, RecordingSink
 
 _LEN = struct.Struct("<I")
+_READ_BYTES = 1 << 20  # one read: the pipe's size (FlightRecorder asks for 1 MiB)
+_FILL_BYTES = 4 << 20  # most taken per wait: the pipe is read again after ~0.2 s of work
 
 
 class _FrameReader:
@@ -56,13 +61,21 @@ class _FrameReader:
         return n + len(self.buf)
 
     def fill(self, timeout_s: float | None) -> None:
+        """Wait up to `timeout_s` for input, then take everything the pipe holds (up to
+        `_FILL_BYTES`): the recording process ships into an emptied pipe, so it never keeps
+        a backlog of its own while this process is merely busy (lost if it is SIGKILLed)."""
         ready, _, _ = select.select([self.fd], [], [], timeout_s)
-        if ready:
-            chunk = os.read(self.fd, 1 << 20)
-            if chunk:
-                self.buf += chunk
-            else:
+        taken = 0
+        while ready:
+            chunk = os.read(self.fd, _READ_BYTES)
+            if not chunk:
                 self.eof = True
+                return
+            self.buf += chunk
+            taken += len(chunk)
+            if taken >= _FILL_BYTES:
+                return
+            ready, _, _ = select.select([self.fd], [], [], 0)
 
 
 def _reply(obj: dict) -> None:

@@ -8,22 +8,29 @@ flush. Times in operations are sim time in microseconds; MCAP log_time is
 
 MAVLink frames arrive in batches (`OP_FRAMES`: packed `FRAME_HEADER` records on channels named
 by `OP_CHANNEL`), and every message goes into the open chunk through `MessageAppender`, so the
-per-message cost here is pymavlink decoding and JSON, not record bookkeeping.
+per-message cost here is decoding and JSON, not record bookkeeping; it also closes the chunks,
+compressed at zstd level `ZSTD_LEVEL` (bench_recording prints the worker's CPU per sim second
+of the stack).
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import struct
+import zlib
 from collections import defaultdict
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
 import orjson
-from mcap.records import MessageIndex
-from mcap.writer import CompressionType, Writer
+import zstandard
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import Chunk, ChunkIndex, MessageIndex
+from mcap.writer import CompressionType, IndexType, Writer
 
 from logs import foxglove_schemas as fox
 from logs import frames
@@ -43,15 +50,17 @@ OP_STATS = 9  # (OP,)  worker protocol only
 OP_SHED = 10  # (OP, {kind: count})  what the recording process shed (cumulative totals)
 OP_CHANNEL = 11  # (OP, number, link, direction, peer)  names a frame channel for OP_FRAMES
 OP_FRAMES = 12  # (OP, records)  MAVLink frames, each a FRAME_HEADER then the raw bytes
-OP_CONTROLLERS = 13  # (OP, time_us, n_topics, values)  {name: values} of one instant, JSON
+OP_CONTROLLERS = 13  # (OP, time_us, n_topics, ((name, JSON), ...)) topics of one instant
 
 #: Header of one frame record in an OP_FRAMES buffer: sim time (us), channel number (from an
 #: earlier OP_CHANNEL), frame length; the exact wire bytes of the frame follow.
 FRAME_HEADER = struct.Struct("<QHH")
 MAX_FRAME_CHANNELS = 1 << 16
 
-#: Worker input backlog (bytes) beyond which it writes MAVLink raw only (see recorder_worker).
-DECODE_SHED_BYTES = 1 << 20
+#: Worker input backlog (bytes) beyond which it writes MAVLink raw only (see recorder_worker):
+#: about a second of input at 25x real time (~10 MB/s), so a worker that a loaded machine
+#: holds back for a moment catches up instead of shedding (the bench prints what was shed).
+DECODE_SHED_BYTES = 8 << 20
 #: Metadata record holding what the recorder shed to keep up (written at close).
 SHED_METADATA = "quadsitl.recorder"
 
@@ -61,6 +70,9 @@ PROFILE = "quadsitl"
 WORLD_FRAME = "map"  # ENU
 BODY_FRAME = "base_link"  # FLU
 MCAP_CHUNK_SIZE = 4 * 1024 * 1024  # flushes close chunks long before this size
+#: zstd level of the recorder's chunks: level 1 compresses them as well as mcap's default 3
+#: (4.9:1 on a recorded flight) for about half the CPU (bench_logs).
+ZSTD_LEVEL = 1
 
 _JSON_OPTS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
 
@@ -114,27 +126,55 @@ def _finalize_chunk(writer: Writer) -> None:
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # MCAP Message record: opcode, length, fields
 _OPCODE_MESSAGE = 0x05
 _MESSAGE_FIELDS_BYTES = 22  # channel id u16, sequence u32, log time u64, publish time u64
+_pack_message_head = _MESSAGE_HEAD.pack
+
+
+class _MessageIndex(MessageIndex):
+    """mcap's MessageIndex record with its (log time, offset) entries packed in one struct
+    call instead of two Python writes per entry (the same bytes)."""
+
+    def write(self, stream: RecordBuilder) -> None:
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(len(self.records) * 16)
+        if self.records:
+            flat = itertools.chain.from_iterable(self.records)
+            stream.write(struct.pack(f"<{2 * len(self.records)}Q", *flat))
+        stream.finish_record()
 
 
 class MessageAppender:
-    """`Writer.add_message` for the recorder's rate (tens of thousands of messages a second):
-    the same Message record, chunk index entry and statistics, with one struct pack instead of
-    mcap's per-field writes and record objects (~4x cheaper per message, bench_recording).
+    """`Writer.add_message` for the recorder's rate (thousands of messages per sim second):
+    the same Message record, chunk index entry and statistics, written with one struct pack
+    and one buffer write per message; message counts and time bounds are kept per batch and
+    handed to the writer's chunk builder and statistics by `sync()` (bench_recording).
 
     It works on the writer's chunk builder and statistics, which mcap keeps private; when they
-    are not as expected (another mcap release) it is `None`-safe: `append` is then the writer's
-    own `add_message`. tests/unit/logs/test_frame_batching.py checks that both write the same
-    bytes."""
+    are not as expected (another mcap release) it falls back: `append` is then the writer's
+    own `add_message`. Every other call into the writer (channels, schemas, metadata, flush,
+    finish) must be bracketed by `sync()` before and `refresh()` after, since the writer may
+    close the chunk there. tests/unit/logs/test_frame_batching.py checks that both paths write
+    the same bytes."""
 
     def __init__(self, writer: Writer, *, fast: bool = True) -> None:
         self._writer = writer
         self.fast = False
+        self._pending: dict[int, list[tuple[int, int]]] = {}  # cid -> index entries not synced
+        self._t0 = self._t1 = 0  # log time bounds of the pending messages
         if fast:
             try:
                 self._stats = writer._Writer__statistics  # type: ignore[attr-defined]
                 self._chunk = writer._Writer__chunk_builder  # type: ignore[attr-defined]
                 self._chunk_size = int(writer._Writer__chunk_size)  # type: ignore[attr-defined]
-                self._finalize = writer._Writer__maybe_finalize_chunk  # type: ignore[attr-defined]
+                self._w_flush = writer._Writer__flush  # type: ignore[attr-defined]
+                self._w_records = writer._Writer__record_builder  # type: ignore[attr-defined]
+                self._w_stream = writer._Writer__stream  # type: ignore[attr-defined]
+                self._w_chunk_indices = writer._Writer__chunk_indices  # type: ignore[attr-defined]
+                self._w_crcs = bool(writer._Writer__enable_crcs)  # type: ignore[attr-defined]
+                self._w_message_index = bool(
+                    writer._Writer__index_types & IndexType.MESSAGE  # type: ignore[attr-defined]
+                )
+                zstd = writer._Writer__compression == CompressionType.ZSTD  # type: ignore[attr-defined]
                 chunk = self._chunk
                 self.fast = all(
                     hasattr(chunk, name)
@@ -143,41 +183,129 @@ class MessageAppender:
                 ) and hasattr(chunk.record_writer, "_buffer") and all(
                     hasattr(self._stats, name)
                     for name in ("message_count", "message_start_time", "message_end_time",
-                                 "channel_message_counts")
-                )  # fmt: skip
+                                 "channel_message_counts", "chunk_count")
+                ) and zstd  # fmt: skip
             except AttributeError:
                 self.fast = False
-        if not self.fast:
+        if self.fast:
+            self._zstd = zstandard.ZstdCompressor(level=ZSTD_LEVEL)  # one per sink: not shared
+            self.refresh()
+        else:
             self.append = self._slow  # type: ignore[method-assign]
+            self.sync = self.refresh = _nothing  # type: ignore[method-assign]
+            self.close_chunk = self._close_chunk_slow  # type: ignore[method-assign]
 
     def _slow(self, cid: int, log_ns: int, data: bytes) -> None:
         self._writer.add_message(cid, log_ns, data, log_ns)
 
     def append(self, cid: int, log_ns: int, data: bytes) -> None:
         """One message on channel `cid`, log and publish time `log_ns`, sequence 0."""
-        st = self._stats
-        if st.message_count == 0 or log_ns < st.message_start_time:
-            st.message_start_time = log_ns
-        if log_ns > st.message_end_time:
-            st.message_end_time = log_ns
-        st.channel_message_counts[cid] += 1
-        st.message_count += 1
-        chunk = self._chunk
-        if chunk.num_messages == 0 or log_ns < chunk.message_start_time:
-            chunk.message_start_time = log_ns
-        if log_ns > chunk.message_end_time:
-            chunk.message_end_time = log_ns
-        buf = chunk.record_writer._buffer
-        index = chunk.message_indices.get(cid)
-        if not index:
-            index = chunk.message_indices[cid] = MessageIndex(channel_id=cid, records=[])
-        index.records.append((log_ns, buf.tell()))
-        chunk.num_messages += 1
-        buf.write(_MESSAGE_HEAD.pack(_OPCODE_MESSAGE, _MESSAGE_FIELDS_BYTES + len(data), cid, 0,
-                                     log_ns, log_ns))  # fmt: skip
-        buf.write(data)
+        pending = self._pending
+        if not pending:
+            self._t0 = self._t1 = log_ns
+        elif log_ns < self._t0:
+            self._t0 = log_ns
+        elif log_ns > self._t1:
+            self._t1 = log_ns
+        buf = self._buf
+        index = pending.get(cid)
+        if index is None:
+            index = pending[cid] = []
+        index.append((log_ns, buf.tell()))
+        buf.write(_pack_message_head(_OPCODE_MESSAGE, _MESSAGE_FIELDS_BYTES + len(data), cid, 0,
+                                     log_ns, log_ns) + data)  # fmt: skip
         if buf.tell() > self._chunk_size:
-            self._finalize()
+            self.close_chunk()
+
+    def sync(self) -> None:
+        """Hand the pending messages' counts, time bounds and index entries to the writer's
+        chunk builder and statistics (before any other writer call)."""
+        pending = self._pending
+        if not pending:
+            return
+        t0, t1 = self._t0, self._t1
+        n = 0
+        st = self._stats
+        chunk = self._chunk
+        indices = chunk.message_indices
+        counts = st.channel_message_counts
+        for cid, entries in pending.items():
+            counts[cid] += len(entries)
+            n += len(entries)
+            index = indices.get(cid)
+            if not index:
+                index = indices[cid] = _MessageIndex(channel_id=cid, records=[])
+            index.records += entries
+        if st.message_count == 0 or t0 < st.message_start_time:
+            st.message_start_time = t0
+        if t1 > st.message_end_time:
+            st.message_end_time = t1
+        st.message_count += n
+        if chunk.num_messages == 0 or t0 < chunk.message_start_time:
+            chunk.message_start_time = t0
+        if t1 > chunk.message_end_time:
+            chunk.message_end_time = t1
+        chunk.num_messages += n
+        self._pending = {}
+
+    def refresh(self) -> None:
+        """Pick up the chunk buffer again (after any writer call: it may have closed the chunk
+        and started a new buffer)."""
+        self._buf = self._chunk.record_writer._buffer
+
+    def _close_chunk_slow(self) -> None:
+        _finalize_chunk(self._writer)
+
+    def close_chunk(self) -> None:
+        """Close the open chunk and write it (Chunk and MessageIndex records, chunk index), as
+        mcap's own `Writer` does but compressed at zstd level `ZSTD_LEVEL` (mcap uses 3: 1.6x
+        the CPU for the same ratio on recorder chunks). The stream is not flushed."""
+        self.sync()
+        chunk = self._chunk
+        if chunk.num_messages == 0:
+            return
+        self._stats.chunk_count += 1
+        data = chunk.end()
+        compressed = self._zstd.compress(data)
+        record = Chunk(
+            compression="zstd",
+            data=compressed,
+            message_start_time=chunk.message_start_time,
+            message_end_time=chunk.message_end_time,
+            uncompressed_crc=zlib.crc32(data) if self._w_crcs else 0,
+            uncompressed_size=len(data),
+        )
+        builder = self._w_records
+        self._w_flush()
+        chunk_start = self._w_stream.tell()
+        record.write(builder)
+        chunk_length = builder.count
+        index = ChunkIndex(
+            message_start_time=record.message_start_time,
+            message_end_time=record.message_end_time,
+            chunk_start_offset=chunk_start,
+            chunk_length=chunk_length,
+            message_index_offsets={},
+            message_index_length=0,
+            compression="zstd",
+            compressed_size=len(compressed),
+            uncompressed_size=record.uncompressed_size,
+        )
+        self._w_flush()
+        index_start = self._w_stream.tell()
+        if self._w_message_index:
+            for cid, message_index in chunk.message_indices.items():
+                index.message_index_offsets[cid] = index_start + builder.count
+                message_index.write(builder)
+        index.message_index_length = builder.count
+        self._w_flush()
+        self._w_chunk_indices.append(index)
+        chunk.reset()
+        self.refresh()
+
+
+def _nothing() -> None:
+    return None
 
 
 class RecordingSink:
@@ -203,10 +331,13 @@ class RecordingSink:
         meta.update({str(k): str(v) for k, v in (metadata or {}).items()})
         self._writer.add_metadata("quadsitl", meta)
         self._decoder = FrameDecoder()
-        self._append = MessageAppender(self._writer, fast=fast_messages).append
+        self._appender = MessageAppender(self._writer, fast=fast_messages)
+        self._append = self._appender.append
         self._schemas: dict[str, int] = {}
         self._raw_channels: dict[tuple[str, str, str], int] = {}
         self._frame_channels: dict[int, tuple[str, str, str]] = {}  # OP_CHANNEL numbers
+        self._frame_routes: dict[int, tuple[int, str, str, str]] = {}  # see _frame_route
+        self._decoded_routes: dict[str, tuple[int, str]] = {}  # see _decoded_route
         self._json_channels: dict[str, int] = {}
         self._home: tuple[float, float, float] | None = None
         self.counts: dict[str, int] = defaultdict(int)
@@ -221,7 +352,9 @@ class RecordingSink:
     def _schema(self, name: str, data: bytes) -> int:
         sid = self._schemas.get(name)
         if sid is None:
+            self._appender.sync()
             sid = self._writer.register_schema(name, "jsonschema", data)
+            self._appender.refresh()
             self._schemas[name] = sid
         return sid
 
@@ -229,7 +362,10 @@ class RecordingSink:
         cid = self._json_channels.get(topic)
         if cid is None:
             data = fox.schema_bytes(schema_name) if schema is None else dumps(schema)
-            cid = self._writer.register_channel(topic, "json", self._schema(schema_name, data))
+            sid = self._schema(schema_name, data)
+            self._appender.sync()
+            cid = self._writer.register_channel(topic, "json", sid)
+            self._appender.refresh()
             self._json_channels[topic] = cid
         return cid
 
@@ -237,12 +373,14 @@ class RecordingSink:
         key = (link, direction, peer)
         cid = self._raw_channels.get(key)
         if cid is None:
+            self._appender.sync()
             cid = self._writer.register_channel(
                 f"/mavlink/{link}/{direction}",
                 RAW_ENCODING,
                 0,
                 {"link": link, "direction": direction, "peer": peer, "protocol": "mavlink"},
             )
+            self._appender.refresh()
             self._raw_channels[key] = cid
         return cid
 
@@ -285,32 +423,82 @@ class RecordingSink:
     def _frames(self, records: bytes, decode: bool) -> None:
         """Write an OP_FRAMES buffer: every record raw, and decoded unless shedding. A record
         on an unannounced channel is counted as an op error and skipped; a truncated tail
-        (which the recorder never produces) ends the buffer as one op error."""
+        (which the recorder never produces) ends the buffer as one op error.
+
+        The worker's hottest loop (every frame of the flight): what `_mavlink` does, with the
+        channels and topics of each frame channel and message type looked up once."""
         unpack = FRAME_HEADER.unpack_from
         head = FRAME_HEADER.size
-        channels = self._frame_channels
+        routes = self._frame_routes
+        decoded = self._decoded_routes
+        append = self._append
+        counts = self.counts
+        decode_frame = self._decoder.decode
+        base_ns = self.start_epoch_ns
         end = len(records)
         at = 0
         while at < end:
             if end - at < head:
                 raise ValueError(f"truncated frame record at byte {at} of {end}")
-            time_us, cid, n = unpack(records, at)
+            time_us, fcid, n = unpack(records, at)
             at += head
             raw = records[at : at + n]
             at += n
             if len(raw) != n:
                 raise ValueError(f"truncated frame ({len(raw)} of {n} bytes) at the buffer end")
-            channel = channels.get(cid)
             try:
-                if channel is None:
-                    raise ValueError(f"frame on channel {cid}, which no OP_CHANNEL named")
-                if decode:
-                    self._mavlink(time_us, *channel, raw)
-                else:
-                    self._mavlink_raw(time_us, *channel, raw)
+                route = routes.get(fcid)
+                if route is None:
+                    route = self._frame_route(fcid)
+                raw_cid, raw_topic, link, direction = route
+                log_ns = base_ns + time_us * 1000
+                append(raw_cid, log_ns, raw)
+                counts[raw_topic] += 1
+                if not decode:
                     self.shed_decoded += 1
+                    continue
+                try:
+                    name, fields = decode_frame(raw)
+                except FrameDecodeError:
+                    self.decode_errors += 1
+                    continue
+                target = decoded.get(name)
+                if target is None:
+                    if not has_message_schema(name):  # e.g. UNKNOWN_436: not in the dialect
+                        self.decode_errors += 1
+                        continue
+                    target = self._decoded_route(name)
+                header = fields["header"]
+                header["link"] = link
+                header["direction"] = direction
+                append(target[0], log_ns, dumps(fields))
+                counts[target[1]] += 1
             except Exception as exc:
                 self._op_failed(exc)
+
+    def _frame_route(self, fcid: int) -> tuple[int, str, str, str]:
+        """(raw channel id, raw topic, link, direction) of an OP_CHANNEL frame channel."""
+        channel = self._frame_channels.get(fcid)
+        if channel is None:
+            raise ValueError(f"frame on channel {fcid}, which no OP_CHANNEL named")
+        link, direction, peer = channel
+        route = (self._raw_channel(link, direction, peer), f"/mavlink/{link}/{direction}",
+                 link, direction)  # fmt: skip
+        self._frame_routes[fcid] = route
+        return route
+
+    def _decoded_route(self, name: str) -> tuple[int, str]:
+        """(channel id, topic) of /mavlink/decoded/<name>, registered with its schema."""
+        topic = f"/mavlink/decoded/{name}"
+        cid = self._json_channels.get(topic)
+        if cid is None:
+            schema = message_schema(name)
+            schema["properties"]["header"]["properties"].update(
+                {"link": {"type": "string"}, "direction": {"type": "string"}}
+            )
+            cid = self._json_channel(topic, f"mavlink.{name}", schema)
+        self._decoded_routes[name] = (cid, topic)
+        return cid, topic
 
     def _json_value(
         self, topic: str, schema_name: str, log_ns: int, values: Mapping[str, Any] | bytes
@@ -338,12 +526,16 @@ class RecordingSink:
             self._json_value(f"/fcu/{name}", f"quadsitl.fcu.{name}", self._log_ns(op[1]), op[3])
         elif code == OP_CHANNEL:
             self._frame_channels[int(op[1])] = (str(op[2]), str(op[3]), str(op[4]))
+            self._frame_routes.pop(int(op[1]), None)
         elif code == OP_CONTROLLERS:
             log_ns = self._log_ns(op[1])
-            topics = orjson.loads(op[3])
-            if not isinstance(topics, dict):
-                raise TypeError("controllers: values must be a JSON object of topics")
-            for name, values in topics.items():
+            topics = op[3]
+            if isinstance(topics, bytes):  # one JSON object of all topics
+                topics = orjson.loads(topics)
+                if not isinstance(topics, dict):
+                    raise TypeError("controllers: values must be a JSON object of topics")
+                topics = topics.items()
+            for name, values in topics:  # values: JSON bytes as the recorder made them
                 try:
                     self._json_value(f"/fcu/{name}", f"quadsitl.fcu.{name}", log_ns, values)
                 except Exception as exc:  # one bad topic never loses the others
@@ -368,6 +560,7 @@ class RecordingSink:
             self._write_json(f"/camera/{op[3]}", "foxglove.CompressedImage", None, log_ns, msg)
         elif code == OP_HOME:
             self._home = (float(op[1]), float(op[2]), float(op[3]))
+            self._appender.sync()
             self._writer.add_metadata(
                 "home",
                 {
@@ -376,6 +569,7 @@ class RecordingSink:
                     "alt_m": repr(self._home[2]),
                 },
             )
+            self._appender.refresh()
         else:
             raise ValueError(f"unknown recorder operation {code!r}")
 
@@ -400,14 +594,7 @@ class RecordingSink:
             return
         fields["header"]["link"] = link
         fields["header"]["direction"] = direction
-        topic = f"/mavlink/decoded/{name}"
-        cid = self._json_channels.get(topic)
-        if cid is None:
-            schema = message_schema(name)
-            schema["properties"]["header"]["properties"].update(
-                {"link": {"type": "string"}, "direction": {"type": "string"}}
-            )
-            cid = self._json_channel(topic, f"mavlink.{name}", schema)
+        cid, topic = self._decoded_routes.get(name) or self._decoded_route(name)
         self._write(cid, topic, log_ns, dumps(fields))
 
     def _truth(self, time_us: int, values: Mapping[str, Any] | bytes) -> None:
@@ -459,7 +646,9 @@ class RecordingSink:
         """Close the current chunk and write it through to the OS (survives SIGKILL)."""
         if self._closed:
             return
-        _finalize_chunk(self._writer)
+        self._appender.close_chunk()
+        _finalize_chunk(self._writer)  # nothing left to close: pushes the stream
+        self._appender.refresh()
         self._stream.flush()
 
     def close(self) -> None:
@@ -467,6 +656,7 @@ class RecordingSink:
         if self._closed:
             return
         self._closed = True
+        self._appender.close_chunk()
         self._writer.add_metadata(SHED_METADATA, {k: str(v) for k, v in self.shed().items()})
         self._writer.finish()
         self._stream.flush()

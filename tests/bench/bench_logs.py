@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -152,3 +153,59 @@ def test_frame_decode_lean_vs_pymavlink():
         f"\nframe -> JSON-ready dict: pymavlink {best['pymavlink']:.2f} µs, lean "
         f"{best['lean']:.2f} µs per frame ({best['pymavlink'] / best['lean']:.1f}x)"
     )
+
+
+@pytest.mark.bench
+def test_chunk_compression_zstd_level_1_vs_mcap_default_3(tmp_path, monkeypatch):
+    """The recorder's chunks (raw frames + decoded JSON of the per-step HIL traffic): CPU time
+    to compress one 4 MiB chunk at zstd level 1 (the sink's `ZSTD_LEVEL`) vs mcap's default 3,
+    interleaved, best of 5, and the ratio each reaches."""
+    import zstandard
+
+    from logs import sink as sink_module
+
+    captured: list[bytes] = []
+    compressor = zstandard.ZstdCompressor
+
+    class _Capture:
+        def __init__(self, level: int) -> None:
+            self._zstd = compressor(level=level)
+
+        def compress(self, data: bytes) -> bytes:
+            captured.append(data)
+            return self._zstd.compress(data)
+
+    monkeypatch.setattr(sink_module.zstandard, "ZstdCompressor", _Capture)
+    rng = np.random.default_rng(6)  # noisy sensor values, as in flight (repeats compress 30:1)
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=51)
+    ops = []
+    for i in range(N):
+        imu = rng.normal(0.0, 0.05, 9) + np.array((0.0, 0.0, -9.81, 0.0, 0.0, 0.0, 0.2, 0.0, 0.4))
+        sensor = mavlink.MAVLink_hil_sensor_message(
+            i * 2500, *imu.tolist(), 1013.0 + rng.normal(0, 0.1), 0.0, 12.0, 25.0, 0x1FFF, 0
+        )
+        act = mavlink.MAVLink_hil_actuator_controls_message(
+            i * 2500, (0.5 + rng.normal(0, 0.01, 4)).tolist() + [0.0] * 12, 1, 1
+        )
+        ops.append((OP_MAVLINK, i * 2500, "hil", "rx", "p", bytes(sensor.pack(mav))))
+        ops.append((OP_MAVLINK, i * 2500, "hil", "tx", "p", bytes(act.pack(mav))))
+    sink = RecordingSink(tmp_path / "chunks.mcap", start_epoch_us=0)
+    sink.apply(ops)
+    sink.close()
+    monkeypatch.undo()
+    data = max(captured, key=len)
+    best = {1: float("inf"), 3: float("inf")}
+    sizes = {}
+    for _ in range(5):
+        for level in best:
+            zstd = zstandard.ZstdCompressor(level=level)
+            t0 = time.process_time()
+            sizes[level] = len(zstd.compress(data))
+            best[level] = min(best[level], time.process_time() - t0)
+    mb = len(data) / 1e6
+    print(
+        f"\nzstd on a {mb:.1f} MB recorder chunk: level 1 {mb / best[1]:.0f} MB/s "
+        f"(ratio {len(data) / sizes[1]:.1f}), level 3 {mb / best[3]:.0f} MB/s "
+        f"(ratio {len(data) / sizes[3]:.1f}): level 1 takes {best[1] / best[3]:.2f}x the CPU"
+    )
+    assert sizes[1] < len(data) and sizes[3] < len(data)

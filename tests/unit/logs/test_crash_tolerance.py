@@ -167,6 +167,27 @@ def test_corrupt_middle_chunk_is_skipped_and_later_chunks_are_read(complete_file
     assert rec.damage and second > first_chunk
 
 
+def test_a_zeroed_chunk_header_behind_an_intact_index_is_damage_not_an_empty_chunk(
+    complete_file, tmp_path
+):
+    """Zeroing a chunk's header from its sizes on (compression "", size 0, CRC 0) leaves a
+    chunk that would check out as an empty, uncompressed one: it must be found at open."""
+    path, originals = complete_file
+    data = bytearray(path.read_bytes())
+    chunk_at = [off for off, op in _records(bytes(data)) if op == 0x06][1]
+    data[chunk_at + 25 : chunk_at + 400] = bytes(375)  # uncompressed size onwards
+    bad = tmp_path / "zeroed_header.mcap"
+    bad.write_bytes(bytes(data))
+    rec = open_recording(bad)
+    assert not rec.indexed and rec.damage  # read linearly, the loss listed
+    raws = [d for ch, _t, d in rec.messages() if ch.message_encoding == "mavlink"]
+    assert set(raws) <= set(originals)
+    assert 0 < len(raws) < len(originals)
+    assert len(raws) == sum(
+        n for topic, n in rec.message_counts().items() if not topic.startswith("/mavlink/decoded")
+    )
+
+
 def test_non_mcap_and_empty_files_raise_recording_error(tmp_path):
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(np.random.default_rng(1).bytes(5000))

@@ -207,25 +207,30 @@ def test_tap_records_the_same_through_a_recorder_tee_as_straight(tmp_path):
     assert sum(1 for t in counts[0] if t.startswith("/fcu/")) >= 5
 
 
-def test_fast_message_records_are_byte_identical_to_mcap_add_message(tmp_path, frames, monkeypatch):
-    """The sink's MessageAppender writes what mcap's own Writer.add_message writes, byte for
-    byte, chunk indexes and statistics included (here across many chunks: chunks closed by
-    size and by flush)."""
-    monkeypatch.setattr("logs.sink.MCAP_CHUNK_SIZE", 4096)
+def _write_sink_file(path, frames, *, fast: bool) -> None:
     ops = [(OP_CHANNEL, 0, "hil", "rx", "p"), (OP_CHANNEL, 1, "gcs", "tx", "q")]
     records = [_record(t, 0 if link == "hil" else 1, raw) for t, link, _d, raw in frames]
     truth = [(OP_TRUTH, i * 10_000, {"pos_ned_m": [i, 0.0, -1.0], "q_wxyz": [1, 0, 0, 0]})
              for i in range(40)]  # fmt: skip
+    sink = RecordingSink(path, start_epoch_us=START_EPOCH_US, fast_messages=fast)
+    assert sink._appender.fast is fast
+    sink.apply(ops + truth[:20])
+    sink.apply([(OP_FRAMES, b"".join(records[: len(records) // 2]))])
+    sink.flush()
+    sink.apply([(OP_FRAMES, b"".join(records[len(records) // 2 :])), *truth[20:]])
+    sink.close()
+
+
+def test_fast_message_records_are_byte_identical_to_mcap_add_message(tmp_path, frames, monkeypatch):
+    """The sink's MessageAppender writes what mcap's own Writer.add_message writes, byte for
+    byte, chunk indexes and statistics included (here across many chunks: chunks closed by
+    size and by flush), when it compresses at mcap's zstd level (3)."""
+    monkeypatch.setattr("logs.sink.MCAP_CHUNK_SIZE", 4096)
+    monkeypatch.setattr("logs.sink.ZSTD_LEVEL", 3)
     files = {}
     for fast in (True, False):
         path = tmp_path / f"fast{fast}.mcap"
-        sink = RecordingSink(path, start_epoch_us=START_EPOCH_US, fast_messages=fast)
-        assert sink._append.__self__.fast is fast
-        sink.apply(ops + truth[:20])
-        sink.apply([(OP_FRAMES, b"".join(records[: len(records) // 2]))])
-        sink.flush()
-        sink.apply([(OP_FRAMES, b"".join(records[len(records) // 2 :])), *truth[20:]])
-        sink.close()
+        _write_sink_file(path, frames, fast=fast)
         files[fast] = path.read_bytes()
     assert files[True] == files[False]
     r = open_recording(tmp_path / "fastTrue.mcap")
@@ -233,3 +238,29 @@ def test_fast_message_records_are_byte_identical_to_mcap_add_message(tmp_path, f
     with open(tmp_path / "fastTrue.mcap", "rb") as f:
         assert len(make_reader(f).get_summary().chunk_indexes) > 5
     assert r.message_counts()["/mavlink/hil/rx"] == sum(1 for f in frames if f[1] == "hil")
+
+
+def test_level_1_chunks_hold_the_same_records_and_indexes_as_mcap_writes(
+    tmp_path, frames, monkeypatch
+):
+    """At the recorder's own zstd level the chunks differ only in their compressed bytes:
+    every message (channel, times, data), every chunk index and the statistics are the same."""
+    monkeypatch.setattr("logs.sink.MCAP_CHUNK_SIZE", 4096)
+    summaries, messages = {}, {}
+    for fast in (True, False):
+        path = tmp_path / f"fast{fast}.mcap"
+        _write_sink_file(path, frames, fast=fast)
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            summary = reader.get_summary()
+            summaries[fast] = (
+                summary.statistics,
+                [(c.message_start_time, c.message_end_time, c.uncompressed_size,
+                  c.message_index_length, sorted(c.message_index_offsets))
+                 for c in summary.chunk_indexes],
+            )  # fmt: skip
+            messages[fast] = [(ch.topic, m.log_time, m.data) for _s, ch, m in
+                              reader.iter_messages(log_time_order=False)]  # fmt: skip
+    assert summaries[True] == summaries[False]
+    assert messages[True] == messages[False]
+    assert len(messages[True]) > 2 * len(frames)

@@ -39,14 +39,14 @@ from fcu.link.streams import StreamsProtocol
 from fcu.link.timesync import TimesyncProtocol  # GCS link issue (D3)
 from fcu.link.transports import Link, TcpServerLink, UdpOutLink
 from fcu.link.vehicle_commands import VehicleCommands
-from fcu.runtime import FcuRuntime
+from fcu.runtime import HIL_WAIT_S, FcuRuntime
 
 INTERNALS_PERIOD_US = 20_000  # controller internals to the log at 50 Hz of sim time
 
 
 @dataclass
 class FcuConfig:
-    sim: tuple[str, int] = ("127.0.0.1", 4560)
+    sim: tuple[str, int] | str = ("127.0.0.1", 4560)  # (host, port) over TCP, or a Unix socket
     outs: list[tuple[str, int]] = field(
         default_factory=lambda: [("127.0.0.1", 14550), ("127.0.0.1", 14540)]
     )
@@ -229,7 +229,7 @@ def build_fcu(cfg: FcuConfig, *, on_ready=None) -> tuple[FcuRuntime, object]:
     tap = RecordingTap(recorder, now_us) if recorder is not None else None
     frame_tap = tap.frame if tap is not None else None
 
-    hil = HilClientLink("hil", cfg.sim, cfg.sysid, 1, tap=frame_tap)
+    hil = HilClientLink("hil", cfg.sim, cfg.sysid, 1, tap=frame_tap, recv_timeout_s=HIL_WAIT_S)
     links: list[Link] = []
     for i, out in enumerate(cfg.outs):
         links.append(

@@ -1,6 +1,7 @@
 """`fcu`: the autopilot process. Connects to the sim's HIL server and serves GCS links.
 
     fcu --sim tcp:127.0.0.1:4560 --out 127.0.0.1:14550 --out 127.0.0.1:14540 --tcp 5760
+    fcu --sim unix:/tmp/quadsitl-sim.sock ...   (our own sim's Unix-domain socket: same bytes)
 
 Prints `fcu: ready ...` on stdout once the first sensor frame from the sim was answered, so a
 launcher or a test can wait for it. SIGINT/SIGTERM stop it cleanly (exit 0); parameters are saved
@@ -28,6 +29,16 @@ def _host_port(text: str, what: str, parser: argparse.ArgumentParser) -> tuple[s
     return host, int(port)
 
 
+def _sim_address(text: str, parser: argparse.ArgumentParser) -> tuple[str, int] | str:
+    """--sim: tcp:HOST:PORT (or HOST:PORT) -> (host, port); unix:PATH -> the socket path."""
+    if text.startswith("unix:"):
+        path = text[len("unix:") :]
+        if not path:
+            parser.error(f"--sim unix: needs a socket path, not {text!r}")
+        return path
+    return _host_port(text, "--sim", parser)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="fcu",
@@ -35,7 +46,12 @@ def build_parser() -> argparse.ArgumentParser:
         "quadsitl sim (or any PX4 simulator_mavlink simulator) in lockstep.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--sim", default="tcp:127.0.0.1:4560", help="the simulator's HIL TCP server")
+    p.add_argument(
+        "--sim",
+        default="tcp:127.0.0.1:4560",
+        help="the simulator's HIL server: tcp:HOST:PORT, or unix:PATH (a Unix-domain stream "
+        "socket, as `sim serve --unix PATH` listens on; cheaper per step than loopback TCP)",
+    )
     p.add_argument(
         "--out",
         action="append",
@@ -82,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--tcp must be a port number or -1")
     if args.record and not args.no_record and not args.force and Path(args.record).exists():
         parser.error(f"--record: {args.record} exists; use --force to overwrite it")
-    sim = _host_port(args.sim, "--sim", parser)
+    sim = _sim_address(args.sim, parser)
     outs = [_host_port(o, "--out", parser) for o in (args.out or [])] or None
     cfg = FcuConfig(
         sim=sim,
@@ -125,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{link.name}={getattr(link, 'target', None) or link.local_address}"
         for link in runtime.gcs.links
     )
-    print(f"fcu: GCS links {links}; waiting for sim at tcp:{sim[0]}:{sim[1]}", flush=True)
+    print(f"fcu: GCS links {links}; waiting for sim at {runtime.hil.describe()}", flush=True)
     try:
         runtime.run(lambda: stop["now"])
     finally:

@@ -9,7 +9,9 @@ Per cycle, the actuator answer goes out first, so the sim (on the other core) in
 step while this process serves the GCS links and the recorder. `output_filters` may replace
 the core's motor answer before it goes out (the DO_MOTOR_TEST override while disarmed).
 
-Lockstep fast path: while sensor frames keep coming, the loop blocks on the sim socket alone and
+Lockstep fast path: while sensor frames keep coming, the loop blocks on the sim socket alone (one
+`recv_into` with a receive timeout: `HilClientLink.receive`; the sensor frame is decoded from the
+buffer straight into a `SensorFrame`, `HilClientLink.next_frame`) and
 looks at the GCS sockets once per `GCS_POLL_PERIOD_US` of *sim* time (a zero-timeout `select`
 over them, then a poll if any is readable): on a 10 ms sim-time grid, so when a command takes
 effect depends on wall timing no more than before (it did already: on whichever cycle the loop
@@ -32,8 +34,9 @@ import time
 from collections.abc import Callable
 
 from fcu.core.status import MotorOutputs
-from fcu.link.hil import HilDecoder, actuator_message
-from fcu.link.transports import Received, TcpClientLink
+from fcu.link.hil import HilDecoder
+from fcu.link.hil_transport import HilClientLink
+from fcu.link.transports import Received
 
 OutputFilter = Callable[[int, MotorOutputs], MotorOutputs]
 
@@ -51,7 +54,7 @@ class FcuRuntime:
     def __init__(
         self,
         autopilot,
-        hil: TcpClientLink,
+        hil: HilClientLink,
         gcs,
         *,
         on_ready: Callable[[], None] | None = None,
@@ -77,9 +80,6 @@ class FcuRuntime:
         self._sim_reconnected = False
         self._next_gcs_poll_us = 0
         self._sim_streaming = False  # sensor frames keep coming: take the lockstep fast path
-        # The lean path of `fcu.link.hil_transport.HilClientLink`, when the link has it.
-        self._send_actuator = getattr(hil, "send_actuator", None)
-        self._wait_hil = getattr(hil, "wait_readable", None)
 
     # -- reboot ----------------------------------------------------------------------------
     def request_reboot(self) -> bool:
@@ -107,13 +107,21 @@ class FcuRuntime:
         self._log(f"fcu: rebooted (core and parameters reloaded), reboot #{self.reboots}")
 
     # -- one pass --------------------------------------------------------------------------
-    def _handle_hil(self, rx: Received) -> None:
-        frame = self.decoder.feed(rx)
+    def _on_sim_message(self, rx: Received) -> None:
+        """A message from the sim that is not sensor data (the decoder counted it)."""
+        if rx.msg.get_type() == "PARAM_VALUE":
+            self.gcs.on_sim_param(rx.msg)
+
+    def _run_received(self) -> bool:
+        """Run a cycle on every sensor frame the HIL link has buffered. True if any came."""
+        hil, on_other = self.hil, self._on_sim_message
+        frame = hil.next_frame(self.decoder, on_other)
         if frame is None:
-            if rx.msg.get_type() == "PARAM_VALUE":
-                self.gcs.on_sim_param(rx.msg)
-            return
-        self.run_cycle(frame)
+            return False
+        while frame is not None:
+            self.run_cycle(frame)
+            frame = hil.next_frame(self.decoder, on_other)
+        return True
 
     def run_cycle(self, frame) -> None:
         """One control cycle on a decoded sensor frame: step, answer the sim, serve the hooks."""
@@ -128,10 +136,7 @@ class FcuRuntime:
         outputs = self.autopilot.step(frame)
         for output_filter in self.output_filters:
             outputs = output_filter(frame.time_us, outputs)
-        if self._send_actuator is not None:
-            self._send_actuator(frame.time_us, outputs.motor_cmd_norm, outputs.armed)
-        else:
-            self.hil.send(actuator_message(frame.time_us, outputs.motor_cmd_norm, outputs.armed))
+        self.hil.send_actuator(frame.time_us, outputs.motor_cmd_norm, outputs.armed)
         self.last_outputs = outputs
         self.cycles += 1
         self.gcs.on_cycle(frame)
@@ -152,7 +157,7 @@ class FcuRuntime:
         if self._sim_was_connected:
             self._sim_was_connected = False
             self.gcs.sim_link_changed(connected=False)
-            self._log(f"fcu: sim link lost ({self.hil.remote[0]}:{self.hil.remote[1]}), retrying")
+            self._log(f"fcu: sim link lost ({self.hil.describe()}), retrying")
         now = time.monotonic()
         if now < self._next_retry_wall:
             return
@@ -162,18 +167,15 @@ class FcuRuntime:
             self._sim_reconnected = self.cycles > 0
             self.decoder = HilDecoder()
             self.gcs.sim_link_changed(connected=True)
-            self._log(f"fcu: connected to sim at tcp:{self.hil.remote[0]}:{self.hil.remote[1]}")
+            self._log(f"fcu: connected to sim at {self.hil.describe()}")
 
     def _lockstep_pass(self) -> bool:
-        """Wait on the sim socket alone; handle what came. False if nothing came in time."""
-        wait = self._wait_hil
-        if wait is None or not wait(HIL_WAIT_S):
-            return False
-        received = self.hil.poll()
-        if not received:
-            return False  # a partial frame, or the sim closed the link
-        for rx in received:
-            self._handle_hil(rx)
+        """Wait on the sim socket alone; handle what came. False if no frame came in time."""
+        if not self._run_received():
+            if not self.hil.receive(wait=True):
+                return False  # nothing within HIL_WAIT_S, or the sim closed the link
+            if not self._run_received():
+                return False  # a partial frame, or only other messages
         t = self.sim_time_us
         if t >= self._next_gcs_poll_us or self._reboot_requested:
             self._next_gcs_poll_us = (t // GCS_POLL_PERIOD_US + 1) * GCS_POLL_PERIOD_US
@@ -202,10 +204,8 @@ class FcuRuntime:
                 pass  # a socket closed under us; the polls below notice
         else:
             time.sleep(timeout_s)
-        received = self.hil.poll()
-        for rx in received:
-            self._handle_hil(rx)
-        if received:
+        self.hil.receive(wait=False)
+        if self._run_received():
             self._sim_streaming = True
         self.service_links()
         if not self.hil.connected:

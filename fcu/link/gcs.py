@@ -6,6 +6,12 @@ handed to the handler registered for its type; each protocol (heartbeat, streams
 parameters, ...) is its own module that registers handlers here. Handlers turn messages into
 typed calls on the control core and reply through `reply()` (the asking peer only) or
 `broadcast()` (every link, e.g. PARAM_VALUE after a set, STATUSTEXT).
+
+Per-cycle work (`on_cycle`, 400 Hz) comes in two kinds: hooks that must see every cycle
+(`on_each_cycle`: telemetry filters, change detection) and hooks that act on a sim-time
+schedule (`on_due`: telemetry streams, 1 Hz reports, timers): those say when they next have
+something to do and are not called at all until then. On cycles where none is due only the
+every-cycle hooks run; otherwise all run in registration order, as they always did.
 """
 
 from __future__ import annotations
@@ -19,7 +25,11 @@ from fcu.core.sensors import SensorFrame
 from fcu.link.transports import Link, Peer, Received
 
 Handler = Callable[["Request"], None]
+#: A scheduled cycle hook: runs on a cycle at or after its due time, returns its next due time
+#: (sim µs), or None to sleep until woken.
+DueHook = Callable[[SensorFrame], "int | None"]
 COMP_ID_AUTOPILOT = mavlink2.MAV_COMP_ID_AUTOPILOT1
+NEVER_US = 1 << 62  # the due time of a sleeping hook
 
 
 @dataclass(frozen=True, slots=True)
@@ -48,7 +58,9 @@ class GcsEndpoint:
         self.sysid = sysid
         self.compid = compid
         self._handlers: dict[str, list[Handler]] = {}
-        self._cycle_hooks: list[Callable[[SensorFrame], None]] = []
+        self._cycle_hooks: list[Callable[[SensorFrame], None]] = []  # every cycle
+        self._hooks: list[list] = []  # [due_us or None (every cycle), hook], registration order
+        self._next_due_us = NEVER_US  # earliest due time of the scheduled hooks
         self._idle_hooks: list[Callable[[float], None]] = []
         self._sim_link_hooks: list[Callable[[bool], None]] = []
         self._sim_param_hooks: list[Callable[[mavlink2.MAVLink_message], None]] = []
@@ -62,7 +74,26 @@ class GcsEndpoint:
         self._handlers.setdefault(msg_type, []).append(handler)
 
     def on_each_cycle(self, hook: Callable[[SensorFrame], None]) -> None:
+        """`hook(frame)` runs on every control cycle."""
         self._cycle_hooks.append(hook)
+        self._hooks.append([None, hook])
+
+    def on_due(self, hook: DueHook) -> Callable[[int], None]:
+        """Schedule `hook(frame)`: it runs on the first cycle (from the next one on) and then on
+        the first cycle at or after the sim time (µs) it returned; None = not until woken.
+        Returns `wake(time_us)`, which brings the hook's due time forward to `time_us` (0: the
+        next cycle), for when something changed outside the hook (a new rate, a queued job)."""
+        entry = [0, hook]
+        self._hooks.append(entry)
+        self._next_due_us = 0
+
+        def wake(time_us: int = 0) -> None:
+            if time_us < entry[0]:
+                entry[0] = time_us
+                if time_us < self._next_due_us:
+                    self._next_due_us = time_us
+
+        return wake
 
     def on_idle(self, hook: Callable[[float], None]) -> None:
         """Called with the monotonic wall time while the sim is away (heartbeats keep going)."""
@@ -87,8 +118,19 @@ class GcsEndpoint:
                 self._route(link, rx)
 
     def on_cycle(self, frame: SensorFrame) -> None:
-        for hook in self._cycle_hooks:
-            hook(frame)
+        t = frame.time_us
+        if t < self._next_due_us:
+            for hook in self._cycle_hooks:
+                hook(frame)
+            return
+        for entry in self._hooks:
+            due = entry[0]
+            if due is None:
+                entry[1](frame)
+            elif t >= due:
+                nxt = entry[1](frame)
+                entry[0] = NEVER_US if nxt is None else nxt
+        self._next_due_us = min((e[0] for e in self._hooks if e[0] is not None), default=NEVER_US)
 
     def idle_tick(self, wall_s: float) -> None:
         for hook in self._idle_hooks:

@@ -102,6 +102,8 @@ class HeartbeatProtocol:
         self._greeted: set[tuple[int, tuple[str, int], int]] = set()
         self._sim_connected = False
         self._last_state: tuple[int, bool] | None = None
+        self._seen_mode: object = None  # the mode object and armed flag of the previous cycle
+        self._seen_armed: object = None
         self._next_prearm_check_us = 0
         self._last_prearm_display_us: int | None = None
         self.extra_heartbeats = 0
@@ -177,24 +179,33 @@ class HeartbeatProtocol:
             self.send_text(_F.MAV_SEVERITY_CRITICAL, text)
 
     def _on_cycle(self, frame: SensorFrame) -> None:
-        self.last_time_us = frame.time_us
+        t = frame.time_us
+        self.last_time_us = t
+        ap = self.autopilot
         if not self._banner_sent:
             self.send_banner()
             # ArduPilot shows the first pre-arm reasons one display period after boot.
-            self._last_prearm_display_us = frame.time_us
-        for severity, text in self.autopilot.drain_statustext():
-            self.send_text(severity, text)
-        ap = self.autopilot
-        changed = self._last_state is not None and self._last_state != (
-            int(ap.mode.number),
-            bool(ap.armed),
-        )
-        if changed or frame.time_us >= self._next_us:
+            self._last_prearm_display_us = t
+        if ap.statustext_pending:
+            for severity, text in ap.drain_statustext():
+                self.send_text(severity, text)
+        # Mode and armed state: compared with the last heartbeat's only when either object
+        # changed since the previous cycle (a cheap identity test on the 400 Hz path).
+        mode, armed = ap.mode, ap.armed
+        changed = False
+        if mode is not self._seen_mode or armed is not self._seen_armed:
+            self._seen_mode, self._seen_armed = mode, armed
+            changed = self._last_state is not None and self._last_state != (
+                int(mode.number),
+                bool(armed),
+            )
+        if changed or t >= self._next_us:
             if changed:
                 self.extra_heartbeats += 1
-            self._next_us = frame.time_us + HEARTBEAT_PERIOD_US
+            self._next_us = t + HEARTBEAT_PERIOD_US
             self._send_heartbeat()
-        self._report_prearm(frame.time_us)
+        if t >= self._next_prearm_check_us:
+            self._report_prearm(t)
 
     def _on_idle(self, wall_s: float) -> None:
         if wall_s >= self._next_wall_s:

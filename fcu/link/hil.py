@@ -7,23 +7,33 @@ for the control core, and answers with HIL_ACTUATOR_CONTROLS (lockstep flag set)
 sees MAVLink.
 
 Wire units are converted here, once: hPa → Pa, degE7 → deg, mm → m, cm/s → m/s, mG → m/s².
+
+Two ways in, one behaviour: `feed(rx)` takes a pymavlink message (what any `Link.poll()` gives),
+`feed_payload(msg_id, payload)` takes the payload bytes of a whole, CRC-checked frame of one of
+`WIRE_IDS` (the fcu's per-step receive path, `HilClientLink.next_frame`: no message objects on
+the hot path). Both unpack with pymavlink's own wire layout and share the checks below, so they
+give the same frames and counters (`tests/unit/fcu/test_hil_codec.py` holds them together).
 """
 
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
+from operator import itemgetter
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from fcu.core.sensors import (
-    BaroSample,
+from fcu.core.sensors import (  # make_*: the samples built positionally (no dataclass __init__)
     BatterySample,
     GpsSample,
-    ImuSample,
-    MagSample,
     SensorFrame,
     TruthSample,
+    make_baro_sample,
+    make_imu_sample,
+    make_mag_sample,
+    make_sensor_frame,
+    make_truth_sample,
 )
 from fcu.link.transports import Received
 
@@ -84,8 +94,64 @@ class HilCounters:
     other: int = 0
 
 
-def _finite(*values: float) -> bool:
-    return all(math.isfinite(v) for v in values)
+class _Wire:
+    """pymavlink's wire layout of one message: the payload struct and where each field starts
+    in its unpacked tuple (fields are in wire order there, not in declaration order)."""
+
+    __slots__ = ("at", "id", "size", "unpack")
+
+    def __init__(self, cls) -> None:
+        layout = struct.Struct(cls.unpacker.format)
+        self.id = cls.id
+        self.size = layout.size
+        self.unpack = layout.unpack
+        self.at = {
+            name: sum(cls.lengths[:order])
+            for name, order in zip(cls.fieldnames, cls.orders, strict=True)
+        }
+
+
+_W_SENSOR = _Wire(mavlink2.MAVLink_hil_sensor_message)
+_W_GPS = _Wire(mavlink2.MAVLink_hil_gps_message)
+_W_TRUTH = _Wire(mavlink2.MAVLink_hil_state_quaternion_message)
+_W_BATTERY = _Wire(mavlink2.MAVLink_battery_status_message)
+_W_ESC = _Wire(mavlink2.MAVLink_esc_telemetry_1_to_4_message)
+_W_ARRAY = _Wire(mavlink2.MAVLink_debug_float_array_message)
+HIL_SENSOR_ID = _W_SENSOR.id
+#: Messages `HilDecoder.feed_payload` takes straight from the wire.
+WIRE_IDS = frozenset(w.id for w in (_W_SENSOR, _W_GPS, _W_TRUTH, _W_BATTERY, _W_ESC, _W_ARRAY))
+_WIRE = {w.id: w for w in (_W_SENSOR, _W_GPS, _W_TRUTH, _W_BATTERY, _W_ESC, _W_ARRAY)}
+# HIL_SENSOR's wire order is its declaration order (8-byte time first, then the floats)
+assert list(_W_SENSOR.at.values()) == list(range(16))
+_G = _W_GPS.at
+_GPS_FIELDS = itemgetter(*(_G[n] for n in ("time_usec", "fix_type", "lat", "lon", "alt", "eph",
+                                           "epv", "vn", "ve", "vd",
+                                           "satellites_visible")))  # fmt: skip
+_T = _W_TRUTH.at
+_TRUTH_FIELDS = itemgetter(*(_T[n] for n in ("time_usec", "rollspeed", "pitchspeed", "yawspeed",
+                                             "lat", "lon", "alt", "vx", "vy", "vz", "xacc", "yacc",
+                                             "zacc")))  # fmt: skip
+_TRUTH_Q = _T["attitude_quaternion"]
+_BAT_V = _W_BATTERY.at["voltages"]
+_BAT_I = _W_BATTERY.at["current_battery"]
+_BAT_R = _W_BATTERY.at["battery_remaining"]
+_ESC_RPM = _W_ESC.at["rpm"]
+_ARR_T, _ARR_DATA = _W_ARRAY.at["time_usec"], _W_ARRAY.at["data"]
+_ARR_LEN = mavlink2.MAVLink_debug_float_array_message.lengths[3]  # 58 floats
+# the name's byte offset in the payload: after time_usec (uint64) and array_id (uint16)
+assert mavlink2.MAVLink_debug_float_array_message.unpacker.format.startswith("<QH10s")
+_ARR_NAME_AT = struct.calcsize("<QH")
+_TRUTH_NAME_BYTES = TRUTH_ARRAY_NAME.encode()
+
+
+def _padded(payload, size: int):
+    """A (possibly trimmed) MAVLink 2 payload at its full size, zero-padded as pymavlink pads."""
+    n = len(payload)
+    if n == size:
+        return payload
+    if n < size:
+        return bytes(payload) + bytes(size - n)
+    return payload[:size]
 
 
 class HilDecoder:
@@ -97,8 +163,24 @@ class HilDecoder:
         self._truth: TruthSample | None = None
         self._battery: BatterySample | None = None
         self.esc_rpm: tuple[float, ...] | None = None
-        self.truth_array: tuple[int, object] | None = None  # (time_us, DEBUG_FLOAT_ARRAY.data)
+        self._truth_array: tuple[int, object] | None = None  # (time_us, DEBUG_FLOAT_ARRAY.data)
+        self._truth_raw: bytes | None = None  # the latest TRUTH array payload, not unpacked yet
         self.last_time_us = -1
+
+    @property
+    def truth_array(self) -> tuple[int, object] | None:
+        """The latest DEBUG_FLOAT_ARRAY "TRUTH": (time_us, its data list), or None."""
+        raw = self._truth_raw
+        if raw is not None:  # from `feed_payload`: unpacked on first read (the recorder's)
+            v = _W_ARRAY.unpack(raw)
+            self._truth_array = (int(v[_ARR_T]), list(v[_ARR_DATA : _ARR_DATA + _ARR_LEN]))
+            self._truth_raw = None
+        return self._truth_array
+
+    @truth_array.setter
+    def truth_array(self, value: tuple[int, object] | None) -> None:
+        self._truth_array = value
+        self._truth_raw = None
 
     def feed(self, rx: Received) -> SensorFrame | None:
         """Take one message from the sim; return a frame when it completes one (HIL_SENSOR)."""
@@ -120,12 +202,46 @@ class HilDecoder:
             self.counters.other += 1
         return None
 
+    def feed_payload(self, msg_id: int, payload: bytes | memoryview) -> SensorFrame | None:
+        """Take the payload of one whole, CRC-checked frame of a `WIRE_IDS` message (trimmed or
+        not); return a frame when it completes one (HIL_SENSOR). Same result as `feed`."""
+        if msg_id == HIL_SENSOR_ID:
+            return self._sensor_values(_W_SENSOR.unpack(_padded(payload, _W_SENSOR.size)))
+        w = _WIRE[msg_id]
+        if w is _W_ARRAY:
+            raw = bytes(_padded(payload, w.size))
+            if raw[_ARR_NAME_AT : _ARR_NAME_AT + 10].split(b"\x00", 1)[0] == _TRUTH_NAME_BYTES:
+                self._truth_raw = raw  # unpacked when read: only the recorder reads it
+            else:
+                self.counters.other += 1
+            return None
+        v = w.unpack(_padded(payload, w.size))
+        if w is _W_TRUTH:
+            q = v[_TRUTH_Q : _TRUTH_Q + 4]
+            self._truth_values(q, *_TRUTH_FIELDS(v))
+        elif w is _W_ESC:
+            r0, r1, r2, r3 = v[_ESC_RPM : _ESC_RPM + 4]
+            self.esc_rpm = (float(r0), float(r1), float(r2), float(r3))
+        elif w is _W_GPS:
+            self._gps_values(*_GPS_FIELDS(v))
+        else:
+            self._battery_values(v[_BAT_V : _BAT_V + 10], v[_BAT_I], v[_BAT_R])
+        return None
+
     def _sensor(self, m: mavlink2.MAVLink_hil_sensor_message) -> SensorFrame | None:
+        return self._sensor_values(
+            (m.time_usec, m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro, m.xmag, m.ymag,
+             m.zmag, m.abs_pressure, m.diff_pressure, m.pressure_alt, m.temperature,
+             m.fields_updated)
+        )  # fmt: skip
+
+    def _sensor_values(self, v: tuple) -> SensorFrame | None:
+        """HIL_SENSOR fields in wire order (time_usec, xacc, ..., fields_updated[, id])."""
         # Runs every control cycle: finiteness tested value by value, no generators.
         isfinite = math.isfinite
-        t = int(m.time_usec)
-        flags = int(m.fields_updated)
-        ax, ay, az, gx, gy, gz = m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro
+        t = int(v[0])
+        ax, ay, az, gx, gy, gz = v[1:7]
+        flags = int(v[14])
         if not (
             isfinite(ax)
             and isfinite(ay)
@@ -137,30 +253,22 @@ class HilDecoder:
         ):
             self.counters.rejected += 1
             return None
-        imu = ImuSample(t, (ax, ay, az), (gx, gy, gz))
+        imu = make_imu_sample(t, (ax, ay, az), (gx, gy, gz))
         baro = None
         if flags & _ABS_PRESSURE:
-            p_hpa, temp_c = m.abs_pressure, m.temperature
+            p_hpa, temp_c = v[10], v[13]
             if isfinite(p_hpa) and isfinite(temp_c) and p_hpa > 0:
-                baro = BaroSample(t, p_hpa * 100.0, temp_c)
+                baro = make_baro_sample(t, p_hpa * 100.0, temp_c)
             else:
                 self.counters.rejected += 1
         mag = None
         if flags & _MAG:
-            mx, my, mz = m.xmag, m.ymag, m.zmag
+            mx, my, mz = v[7:10]
             if isfinite(mx) and isfinite(my) and isfinite(mz):
-                mag = MagSample(t, (mx, my, mz))
+                mag = make_mag_sample(t, (mx, my, mz))
             else:
                 self.counters.rejected += 1
-        frame = SensorFrame(
-            time_us=t,
-            imu=imu,
-            baro=baro,
-            mag=mag,
-            gps=self._gps,
-            battery=self._battery,
-            truth=self._truth,
-        )
+        frame = make_sensor_frame(t, imu, baro, mag, self._gps, self._battery, self._truth)
         self._gps = None
         self._battery = None
         self._truth = None
@@ -169,60 +277,75 @@ class HilDecoder:
         return frame
 
     def _gps_msg(self, m: mavlink2.MAVLink_hil_gps_message) -> None:
-        lat, lon, alt = m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3
-        vel = (m.vn * 0.01, m.ve * 0.01, m.vd * 0.01)
+        self._gps_values(m.time_usec, m.fix_type, m.lat, m.lon, m.alt, m.eph, m.epv, m.vn, m.ve,
+                         m.vd, m.satellites_visible)  # fmt: skip
+
+    def _gps_values(self, time_usec, fix_type, lat_e7, lon_e7, alt_mm, eph_cm, epv_cm, vn_cm_s,
+                    ve_cm_s, vd_cm_s, satellites) -> None:  # fmt: skip
+        lat, lon, alt = lat_e7 * 1e-7, lon_e7 * 1e-7, alt_mm * 1e-3
+        vel = (vn_cm_s * 0.01, ve_cm_s * 0.01, vd_cm_s * 0.01)
         if not (-90 <= lat <= 90 and -180 <= lon <= 180):
             self.counters.rejected += 1
             return
-        eph = m.eph * 0.01 if m.eph != 65535 else math.inf
-        epv = m.epv * 0.01 if m.epv != 65535 else math.inf
+        eph = eph_cm * 0.01 if eph_cm != 65535 else math.inf
+        epv = epv_cm * 0.01 if epv_cm != 65535 else math.inf
         self._gps = GpsSample(
-            time_us=int(m.time_usec),
-            fix_type=int(m.fix_type),
+            time_us=int(time_usec),
+            fix_type=int(fix_type),
             lat_deg=lat,
             lon_deg=lon,
             alt_amsl_m=alt,
             vel_ned_m_s=vel,
             eph_m=eph,
             epv_m=epv,
-            satellites=int(m.satellites_visible),
+            satellites=int(satellites),
         )
         self.counters.gps += 1
 
     def _truth_msg(self, m: mavlink2.MAVLink_hil_state_quaternion_message) -> None:
-        q = tuple(float(x) for x in m.attitude_quaternion)
-        if not _finite(*q, m.rollspeed, m.pitchspeed, m.yawspeed):
+        self._truth_values(m.attitude_quaternion, m.time_usec, m.rollspeed, m.pitchspeed,
+                           m.yawspeed, m.lat, m.lon, m.alt, m.vx, m.vy, m.vz, m.xacc, m.yacc,
+                           m.zacc)  # fmt: skip
+
+    def _truth_values(self, quaternion, time_usec, p, q_rate, r, lat_e7, lon_e7, alt_mm, vx_cm_s,
+                      vy_cm_s, vz_cm_s, xacc_mg, yacc_mg, zacc_mg) -> None:  # fmt: skip
+        qw, qx, qy, qz = quaternion
+        q = (float(qw), float(qx), float(qy), float(qz))
+        isfinite = math.isfinite
+        if not (
+            isfinite(q[0]) and isfinite(q[1]) and isfinite(q[2]) and isfinite(q[3])
+            and isfinite(p) and isfinite(q_rate) and isfinite(r)
+        ):  # fmt: skip
             self.counters.rejected += 1
             return
-        self._truth = TruthSample(
-            time_us=int(m.time_usec),
-            q_wxyz=q,
-            omega_frd_rad_s=(m.rollspeed, m.pitchspeed, m.yawspeed),
-            lat_deg=m.lat * 1e-7,
-            lon_deg=m.lon * 1e-7,
-            alt_amsl_m=m.alt * 1e-3,
-            vel_ned_m_s=(m.vx * 0.01, m.vy * 0.01, m.vz * 0.01),
-            accel_frd_m_s2=(
-                m.xacc * 1e-3 * G0_M_S2,
-                m.yacc * 1e-3 * G0_M_S2,
-                m.zacc * 1e-3 * G0_M_S2,
-            ),
+        self._truth = make_truth_sample(
+            int(time_usec),
+            q,
+            (p, q_rate, r),
+            lat_e7 * 1e-7,
+            lon_e7 * 1e-7,
+            alt_mm * 1e-3,
+            (vx_cm_s * 0.01, vy_cm_s * 0.01, vz_cm_s * 0.01),
+            (xacc_mg * 1e-3 * G0_M_S2, yacc_mg * 1e-3 * G0_M_S2, zacc_mg * 1e-3 * G0_M_S2),
         )
         self.counters.truth += 1
 
     def _battery_msg(self, m: mavlink2.MAVLink_battery_status_message) -> None:
+        self._battery_values(m.voltages, m.current_battery, m.battery_remaining)
+
+    def _battery_values(self, voltages_mv, current_ca, remaining_pct) -> None:
         # Total voltage: the sum of the valid cell entries (UINT16_MAX = unused), as ArduPilot
         # splits a pack voltage that does not fit one uint16 over several entries.
-        mv = [v for v in m.voltages if v != 65535]
+        mv = [v for v in voltages_mv if v != 65535]
         if not mv:
             self.counters.rejected += 1
             return
-        current = m.current_battery * 0.01 if m.current_battery >= 0 else math.nan
+        current = current_ca * 0.01 if current_ca >= 0 else math.nan
         self._battery = BatterySample(
             time_us=self.last_time_us,
             voltage_v=sum(mv) * 1e-3,
             current_a=current,
-            remaining_pct=float(m.battery_remaining),
+            remaining_pct=float(remaining_pct),
         )
         self.counters.battery += 1
 

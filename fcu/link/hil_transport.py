@@ -1,40 +1,58 @@
-"""The fcu's TCP link to the sim with the lean codec on the per-step HIL messages.
+"""The fcu's stream link to the sim (TCP or Unix socket) with a lean per-step receive path.
 
 `HilClientLink` is a `TcpClientLink` (same connect/reconnect, counters, recording tap, pymavlink
-for everything that is not hot) whose receive path splits clean MAVLink 2 frames itself and
-decodes HIL_SENSOR with `fcu.link.hil_codec` (other frames still go through pymavlink, one whole
-frame at a time), and whose `send_actuator` packs HIL_ACTUATOR_CONTROLS without pymavlink.
-The tap sees every frame in both directions, byte for byte, exactly as before.
+for everything that is not hot). The fcu loop reads it with `receive()` + `next_frame()`:
 
-`wait_readable(timeout_s)` blocks on the sim socket alone (one registered `poll` object, no
-list building per call): the fcu loop sleeps there between lockstep steps.
+- `receive(wait)` is one `recv_into` a preallocated buffer: blocking up to `recv_timeout_s`
+  (the socket's SO_RCVTIMEO, so the lockstep wait is that one syscall, no `poll` before it), or
+  only what is there;
+- `next_frame(decoder, on_other)` walks the buffered bytes frame by frame while they are clean
+  MAVLink 2 (whole, unsigned, known id, good CRC) and gives each HIL message's payload straight
+  to `HilDecoder.feed_payload` — no pymavlink message objects, no `Received` — returning at the
+  first HIL_SENSOR with its `SensorFrame` (the rest stays buffered, so a frame's cycle runs
+  before anything after it is decoded). Everything else (other message types, MAVLink 1,
+  signed frames, bad CRCs, garbage) goes to pymavlink from that byte on, exactly as a plain
+  pymavlink link would parse it, and comes out through `decoder.feed` / `on_other(rx)`.
+
+The tap sees every frame in both directions, byte for byte; counters count as pymavlink's
+path counts. `send_actuator` packs HIL_ACTUATOR_CONTROLS without pymavlink.
+`poll()` (the `Link` interface: `Received` objects, all pymavlink) still works, but a caller
+uses either it or `receive`/`next_frame`, not both.
 """
 
 from __future__ import annotations
 
 import errno
 import math
-import select
 import socket
+import struct
+from collections import deque
+from collections.abc import Callable
 
-from fcu.link.hil import actuator_message
-from fcu.link.hil_codec import (
-    HIL_SENSOR_ID,
-    LEAN_DECODE_IDS,
-    actuator_frame,
-    decode_message,
-    decode_sensor_payload,
-    split_frames,
-)
-from fcu.link.transports import Received, TcpClientLink, new_codec
+from fastcrc.crc16 import mcrf4xx
+
+from fcu.core.sensors import SensorFrame
+from fcu.link.hil import WIRE_IDS, HilDecoder, actuator_message
+from fcu.link.hil_codec import CRC_EXTRA_BYTES, MAGIC_V2, actuator_frame
+from fcu.link.transports import FrameTap, Received, StreamAddress, TcpClientLink, new_codec
 
 HIL_LOCKSTEP_FLAG = 1  # HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
 ARMED_MODE_FLAG = 128  # MAV_MODE_FLAG_SAFETY_ARMED
 _ZERO_CONTROLS = (0.0,) * 16
+_ZERO_TAIL_4 = (0.0,) * 12
+_MAX_FRAME = 280  # a MAVLink 2 frame with signature
+RX_BUFFER_BYTES = 1 << 16
+#: Default wall time `receive(wait=True)` blocks for (the fcu's lockstep wait).
+RECV_TIMEOUT_S = 0.02
 
 
 def actuator_controls(motors) -> list[float]:
     """The 16 HIL_ACTUATOR_CONTROLS.controls: the motor commands, non-finite -> 0, zero tail."""
+    if len(motors) == 4:  # a quad: every cycle
+        m0, m1, m2, m3 = motors
+        isfinite = math.isfinite
+        if isfinite(m0) and isfinite(m1) and isfinite(m2) and isfinite(m3):
+            return [m0, m1, m2, m3, *_ZERO_TAIL_4]
     controls = list(_ZERO_CONTROLS)
     for i, v in enumerate(motors[:16]):
         controls[i] = v if math.isfinite(v) else 0.0
@@ -42,12 +60,28 @@ def actuator_controls(motors) -> list[float]:
 
 
 class HilClientLink(TcpClientLink):
-    """TCP client to the sim; lean HIL_SENSOR in and HIL_ACTUATOR_CONTROLS out."""
+    """Stream client to the sim; lean HIL receive into `SensorFrame`s, lean actuator answer."""
 
-    def __init__(self, name, remote, sysid, compid, *, tap=None) -> None:
+    def __init__(
+        self,
+        name: str,
+        remote: StreamAddress,
+        sysid: int,
+        compid: int,
+        *,
+        tap: FrameTap | None = None,
+        recv_timeout_s: float = RECV_TIMEOUT_S,
+    ) -> None:
         super().__init__(name, remote, sysid, compid, tap=tap)
-        self._poller: select.poll | None = None
-        self._peer_text = f"{remote[0]}:{remote[1]}"
+        self.recv_timeout_s = recv_timeout_s
+        self._buf = bytearray(RX_BUFFER_BYTES)
+        self._view = memoryview(self._buf)
+        self._start = 0  # buf[_start:_end] holds bytes not parsed yet
+        self._end = 0
+        self._pending: deque[Received] = deque()  # parsed by pymavlink, not handed out yet
+        self._pymavlink_partial = False  # pymavlink holds part of a frame: it gets what follows
+        self._seen = False  # a frame came from this connection's peer (its parser exists)
+        self._peer_text = self.describe().removeprefix("tcp:")
         self.lean_frames = 0  # frames decoded or encoded by the lean codec (tests, bench)
 
     def connect(self, timeout_s: float = 1.0) -> bool:
@@ -57,70 +91,155 @@ class HilClientLink(TcpClientLink):
         assert sock is not None
         for opt in (socket.SO_RCVBUF, socket.SO_SNDBUF):
             sock.setsockopt(socket.SOL_SOCKET, opt, 1 << 20)
-        self._poller = select.poll()
-        self._poller.register(sock.fileno(), select.POLLIN)
+        timeout_us = max(1, round(self.recv_timeout_s * 1e6))
+        timeval = struct.pack("ll", *divmod(timeout_us, 10**6))
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, timeval)
+        self._reset_receive()
         return True
 
     def disconnect(self) -> None:
-        self._poller = None
+        self._reset_receive()
         super().disconnect()
 
-    def wait_readable(self, timeout_s: float) -> bool:
-        """Block until the sim sent something (or closed), at most `timeout_s`."""
-        poller = self._poller
-        if poller is None:
-            return False
-        try:
-            return bool(poller.poll(timeout_s * 1000.0))
-        except InterruptedError:
-            return False
+    def _reset_receive(self) -> None:
+        self._start = self._end = 0
+        self._pending.clear()
+        self._pymavlink_partial = False
+        self._seen = False
 
     # -- receiving ---------------------------------------------------------------------------
-    # `TcpClientLink.poll` reads the socket and hands each read to `_consume` = `_feed` here.
+    def receive(self, wait: bool) -> bool:
+        """Read once from the sim into the buffer: blocking up to `recv_timeout_s` if `wait`,
+        else only what has arrived. False if nothing came; a closed or failed link is
+        disconnected (the runtime reconnects)."""
+        sock = self._sock
+        if sock is None:
+            return False
+        end = self._end
+        if end > RX_BUFFER_BYTES - _MAX_FRAME:
+            end = self._compact()
+            if end == RX_BUFFER_BYTES:
+                return True  # full of unparsed bytes (`next_frame` was not called): parse first
+        try:
+            n = sock.recv_into(self._view[end:], 0, 0 if wait else socket.MSG_DONTWAIT)
+        except (BlockingIOError, InterruptedError):
+            return False  # SO_RCVTIMEO ran out, or nothing there
+        except OSError:
+            self.disconnect()
+            return False
+        if not n:
+            self.disconnect()
+            return False
+        self._end = end + n
+        return True
 
-    def feed(self, data: bytes) -> list[Received]:
-        """Parse bytes from the sim as `poll` does (sans-I/O; tests and fuzzing)."""
-        out: list[Received] = []
-        self._feed(data, out)
-        return out
+    def feed_bytes(self, data: bytes) -> None:
+        """Buffer bytes as `receive` does, without a socket (tests, fuzzing, benchmarks)."""
+        end = self._end
+        if end + len(data) > RX_BUFFER_BYTES:
+            end = self._compact()
+        if end + len(data) > RX_BUFFER_BYTES:
+            raise ValueError(f"{len(data)} bytes do not fit the receive buffer")
+        self._buf[end : end + len(data)] = data
+        self._end = end + len(data)
 
-    def _consume(self, data: bytes, out: list[Received]) -> None:
-        self._feed(data, out)
+    def _compact(self) -> int:
+        start, end = self._start, self._end
+        self._buf[: end - start] = self._buf[start:end]
+        self._start, self._end = 0, end - start
+        return self._end
 
-    def _feed(self, data: bytes, out: list[Received]) -> None:
-        remote = self.remote
-        parser = self._parsers.get(remote)
-        if getattr(self, "signing", None) is not None or (
-            parser is not None and parser.buf_len() > 0
-        ):
-            # pymavlink holds a partial frame (or the link is signed, which the HIL link never
-            # is): it goes on
-            self._parse(remote, data, out)
-            return
-        frames, rest = split_frames(data)
-        if frames:
-            if parser is None:
-                self._parsers[remote] = new_codec(self._sysid, self._compid)
+    def next_frame(
+        self, decoder: HilDecoder, on_other: Callable[[Received], None]
+    ) -> SensorFrame | None:
+        """The next sensor frame in what was received, or None when the buffer holds none.
+
+        Messages before it update `decoder` (GPS, truth, battery, ESC telemetry) or, when the
+        decoder does not take them (PARAM_VALUE, ...), go to `on_other` one by one, in order.
+        """
+        pending = self._pending
+        while True:
+            while pending:
+                rx = pending.popleft()
+                frame = decoder.feed(rx)
+                if frame is not None:
+                    return frame
+                if rx.msg.get_msgId() not in WIRE_IDS:
+                    on_other(rx)
+            if self._start == self._end:
+                self._start = self._end = 0
+                return None
+            if not self._pymavlink_partial and self.signing is None:
+                frame = self._walk(decoder)
+                if frame is not None:
+                    return frame
+                if pending:
+                    continue  # a frame pymavlink parsed: hand it out before walking on
+                if self._start == self._end or self._clean_start():
+                    return None  # all walked, or the rest of a clean frame is on its way
+            # Not clean MAVLink 2 from here (or pymavlink holds a partial frame): pymavlink takes
+            # the rest, as a plain pymavlink link would from this frame boundary.
+            data = bytes(self._view[self._start : self._end])
+            self._start = self._end = 0
+            self._pymavlink(data)
+            if not pending:
+                return None
+
+    def _pymavlink(self, data: bytes) -> None:
+        """Parse `data` with the link's pymavlink parser into `_pending`."""
+        self._parse(self.remote, data, self._pending)
+        self._pymavlink_partial = self._parsers[self.remote].buf_len() > 0
+
+    def _walk(self, decoder: HilDecoder) -> SensorFrame | None:
+        """Decode whole, clean MAVLink 2 frames from `_start` on, up to the first HIL_SENSOR
+        (its frame is returned). Stops early at anything else, with `_start` on that byte; a
+        clean frame of a message the decoder does not take goes to pymavlink (`_pending`)."""
+        buf, view, crc_extra = self._buf, self._view, CRC_EXTRA_BYTES
+        i, end = self._start, self._end
+        # MAVLink 2: a 10-byte header (magic, len, incompat, compat, seq, sysid, compid, 3-byte
+        # msgid), the payload, a 2-byte CRC; `len` is buf[i + 1]
+        while i + 10 <= end:
+            if buf[i] != MAGIC_V2 or buf[i + 2] != 0:
+                return None
+            fend = i + buf[i + 1] + 12
+            if fend > end:
+                return None  # the rest of this frame is still on its way
+            msg_id = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
+            extra = crc_extra.get(msg_id)
+            if extra is None or mcrf4xx(extra, mcrf4xx(view[i + 1 : fend - 2])) != (
+                buf[fend - 2] | (buf[fend - 1] << 8)
+            ):
+                return None
+            self._start = fend
+            if msg_id not in WIRE_IDS:  # one whole frame of another message: pymavlink
+                self._pymavlink(bytes(view[i:fend]))
+                return None
+            if not self._seen:
+                self._seen = True
+                if self.remote not in self._parsers:
+                    self._parsers[self.remote] = new_codec(self._sysid, self._compid)
                 self.counters.peers_seen.add(self._peer_text)
             counters = self.counters
-            tap = self.tap
-            for msg_id, start, end in frames:
-                raw = data[start:end]
-                if msg_id == HIL_SENSOR_ID:
-                    msg = decode_sensor_payload(raw[10:-2], (raw[5], raw[6]))
-                elif msg_id in LEAN_DECODE_IDS:
-                    msg = decode_message(raw)
-                else:
-                    self._parse(remote, raw, out)  # one whole frame: pymavlink as before
-                    continue
-                counters.rx_bytes += end - start
-                counters.rx_frames += 1
-                self.lean_frames += 1
-                if tap is not None:
-                    tap(self.name, "rx", self._peer_text, raw)
-                out.append(Received(msg, raw, remote))  # type: ignore[arg-type]
-        if rest < len(data):
-            self._parse(remote, data[rest:], out)
+            counters.rx_bytes += fend - i
+            counters.rx_frames += 1
+            self.lean_frames += 1
+            if self.tap is not None:
+                self.tap(self.name, "rx", self._peer_text, bytes(view[i:fend]))
+            frame = decoder.feed_payload(msg_id, view[i + 10 : fend - 2])
+            if frame is not None:
+                return frame
+            i = fend
+        return None
+
+    def _clean_start(self) -> bool:
+        """True if the bytes at `_start` can still become a clean MAVLink 2 frame."""
+        buf, i, n = self._buf, self._start, self._end - self._start
+        if buf[i] != MAGIC_V2 or (n > 2 and buf[i + 2] != 0):
+            return False
+        if n < 10:
+            return True
+        msg_id = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
+        return i + buf[i + 1] + 12 > self._end and msg_id in CRC_EXTRA_BYTES
 
     # -- sending -----------------------------------------------------------------------------
     def send_actuator(self, time_us: int, motors, armed: bool) -> None:
@@ -128,7 +247,7 @@ class HilClientLink(TcpClientLink):
         sock = self._sock
         if sock is None:
             return
-        if getattr(self, "signing", None) is not None:  # never on the HIL link; pymavlink signs
+        if self.signing is not None:  # never on the HIL link; pymavlink signs
             self.send(actuator_message(time_us, motors, armed))
             return
         enc = self._encoder
@@ -157,4 +276,6 @@ class HilClientLink(TcpClientLink):
             self.disconnect()
             return
         self.lean_frames += 1
-        self._sent(self.remote, raw)
+        self.counters.tx_frames += 1  # `_sent`, with the peer text made once
+        if self.tap is not None:
+            self.tap(self.name, "tx", self._peer_text, raw)

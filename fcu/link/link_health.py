@@ -31,12 +31,12 @@ class LinkHealthReporter:
         self.gcs = gcs
         self.commands = commands
         self._next_us = 0
-        gcs.on_each_cycle(self._on_cycle)
+        gcs.on_due(self._on_cycle)
 
-    def _on_cycle(self, frame: SensorFrame) -> None:
+    def _on_cycle(self, frame: SensorFrame) -> int:
         t = frame.time_us
         if t < self._next_us:
-            return
+            return self._next_us
         self._next_us = t + REPORT_PERIOD_US
         time_boot_ms = (t // 1000) & 0xFFFFFFFF
         cmd_bad = min(self.commands.nonfinite_refused, 2**31 - 1)
@@ -56,3 +56,4 @@ class LinkHealthReporter:
                 ):
                     value = min(value, 2**31 - 1)
                     link.send(mavlink2.MAVLink_named_value_int_message(time_boot_ms, name, value))
+        return self._next_us

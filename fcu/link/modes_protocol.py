@@ -68,6 +68,7 @@ class ModesProtocol:
         self.gcs = gcs
         self.autopilot = autopilot
         self._last_mode: int | None = None
+        self._seen_mode_object: object = None
         vehicle_commands.request_handlers[MSG_ID_AVAILABLE_MODES] = self._request_available
         streams.builders["CURRENT_MODE"] = self.current_mode
         streams.builders["AVAILABLE_MODES_MONITOR"] = self.monitor
@@ -94,7 +95,11 @@ class ModesProtocol:
         return ACCEPTED
 
     def _on_cycle(self, frame: SensorFrame) -> None:
-        mode = int(self.autopilot.mode.number)
+        mode_object = self.autopilot.mode
+        if mode_object is self._seen_mode_object:
+            return  # the same mode object as last cycle: the same mode
+        self._seen_mode_object = mode_object
+        mode = int(mode_object.number)
         if mode != self._last_mode:
             if self._last_mode is not None:
                 self.gcs.broadcast(current_mode_message(mode))

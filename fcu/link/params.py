@@ -162,7 +162,7 @@ class ParamProtocol:
         gcs.on("PARAM_REQUEST_LIST", self._on_request_list)
         gcs.on("PARAM_REQUEST_READ", self._on_request_read)
         gcs.on("PARAM_SET", self._on_set)
-        gcs.on_each_cycle(self._on_cycle)
+        self._wake = gcs.on_due(self._on_cycle)
         gcs.on_idle(self._on_idle)
         gcs.on_sim_link(self._on_sim_link)
         gcs.on_sim_param_value(self._on_sim_param_value)
@@ -240,6 +240,7 @@ class ParamProtocol:
         self._jobs[(id(req.link), req.peer)] = _ListJob(
             req.link, req.peer, names, len(names), self._sim_generation
         )
+        self._wake(0)  # the list goes out from the next cycle on
 
     def pending_list_values(self) -> int:
         """PARAM_VALUEs still queued for list requests (all askers)."""
@@ -276,9 +277,11 @@ class ParamProtocol:
             return None  # the sim went away mid-list: its entries are skipped
         return param_value_message(name, sp.value, sp.param_type, job.count, index)
 
-    def _on_cycle(self, frame: SensorFrame) -> None:
+    def _on_cycle(self, frame: SensorFrame) -> int | None:
+        """Pump the queued lists; due again next cycle while any is left (None: none)."""
         if self._jobs:
             self._pump(self.per_cycle)
+        return frame.time_us + 1 if self._jobs else None
 
     def _on_idle(self, wall_s: float) -> None:
         if self._jobs:

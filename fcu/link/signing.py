@@ -282,6 +282,7 @@ class SigningProtocol:
         self._send_text = send_text
         self._wall_clock = wall_clock
         self.state: SigningState | None = None
+        self._wake: Callable[[int], None] | None = None
         self.save_errors = 0
         self.last_error = ""
         self._saved_timestamp = 0
@@ -300,7 +301,7 @@ class SigningProtocol:
         else:
             self._install(None)
         gcs.on("SETUP_SIGNING", self._on_setup_signing)
-        gcs.on_each_cycle(self._on_cycle)
+        self._wake = gcs.on_due(self._on_cycle)
         gcs.on_idle(self._on_idle)
 
     @property
@@ -317,6 +318,8 @@ class SigningProtocol:
             self.state.raise_timestamp(signing_time_now(self._wall_clock()))
         for link_id, link in enumerate(self.gcs.links):
             link.set_signing(self.state, link_id)
+        if self._wake is not None:
+            self._wake(0)  # the timestamp upkeep runs (or sleeps) from the next cycle
 
     # -- SETUP_SIGNING -----------------------------------------------------------------------
     def _on_setup_signing(self, req: Request) -> None:
@@ -342,10 +345,11 @@ class SigningProtocol:
         self._text(_M.MAV_SEVERITY_NOTICE, "signing enabled")  # goes out signed
 
     # -- timestamp upkeep --------------------------------------------------------------------
-    def _on_cycle(self, frame: SensorFrame) -> None:
+    def _on_cycle(self, frame: SensorFrame) -> int | None:
+        """Timestamp upkeep on its sim-time periods; the next time it is due (None: off)."""
         state = self.state
         if state is None:
-            return
+            return None
         t = frame.time_us
         if t >= self._next_clock_us:
             self._next_clock_us = t + CLOCK_PERIOD_US
@@ -354,6 +358,7 @@ class SigningProtocol:
             self._next_save_us = t + SAVE_PERIOD_US
             if state.timestamp > self._saved_timestamp:
                 self._save()
+        return min(self._next_clock_us, self._next_save_us)
 
     def _on_idle(self, _wall_s: float) -> None:
         if self.state is not None:

@@ -87,12 +87,17 @@ def as_messages(built) -> list[mavlink2.MAVLink_message]:
 
 
 class LinkStreams:
-    """Interval and next-due time per message for one link (sim-time microseconds)."""
+    """Interval and next-due time per message for one link (sim-time microseconds).
 
-    def __init__(self) -> None:
+    `on_change` (if given) is called whenever a rate changes, so a scheduler that skips cycles
+    until `next_due_us` looks again.
+    """
+
+    def __init__(self, on_change: Callable[[], None] | None = None) -> None:
         self.interval_us: dict[str, int] = {}
         self._due_us: dict[str, int] = {}
         self._next_due_us = 0  # the earliest of `_due_us`: `due()` is free until then
+        self._on_change = on_change
         for group, rate in DEFAULT_GROUP_RATES_HZ.items():
             self.set_group(group, rate)
 
@@ -105,8 +110,15 @@ class LinkStreams:
         for name in names:
             self.set_rate(name, rate_hz)
 
+    @property
+    def next_due_us(self) -> int:
+        """Sim time (µs) before which `due()` returns nothing (0: look on the next cycle)."""
+        return self._next_due_us
+
     def set_rate(self, name: str, rate_hz: float) -> None:
         self._next_due_us = 0  # recomputed on the next `due()`
+        if self._on_change is not None:
+            self._on_change()
         if rate_hz <= 0:
             self.interval_us.pop(name, None)
             self._due_us.pop(name, None)
@@ -147,11 +159,19 @@ class StreamsProtocol:
     def __init__(self, gcs: GcsEndpoint, builders: dict[str, Builder]) -> None:
         self.gcs = gcs
         self.builders = builders
-        self.per_link: dict[int, LinkStreams] = {id(link): LinkStreams() for link in gcs.links}
+        self._wake: Callable[[int], None] | None = None
+        self.per_link: dict[int, LinkStreams] = {
+            id(link): LinkStreams(self._rates_changed) for link in gcs.links
+        }
+        self._links = [(link, self.per_link[id(link)]) for link in gcs.links]
         #: Called with the Request after every REQUEST_DATA_STREAM (the banner is re-sent then).
         self.on_stream_request: list[Callable[[Request], None]] = []
         gcs.on("REQUEST_DATA_STREAM", self._on_request_data_stream)
-        gcs.on_each_cycle(self._on_cycle)
+        self._wake = gcs.on_due(self._on_cycle)
+
+    def _rates_changed(self) -> None:
+        if self._wake is not None:
+            self._wake(0)
 
     def streams_of(self, link: Link) -> LinkStreams:
         return self.per_link[id(link)]
@@ -163,11 +183,12 @@ class StreamsProtocol:
         for hook in self.on_stream_request:
             hook(req)
 
-    def _on_cycle(self, frame: SensorFrame) -> None:
+    def _on_cycle(self, frame: SensorFrame) -> int:
+        """Send what is due on each link; the next sim time (µs) anything is due."""
         t = frame.time_us
         cache: dict[str, list[mavlink2.MAVLink_message]] | None = None
-        for link in self.gcs.links:
-            names = self.per_link[id(link)].due(t)
+        for link, streams in self._links:
+            names = streams.due(t)
             if not names:
                 continue
             if cache is None:
@@ -178,3 +199,4 @@ class StreamsProtocol:
                     cache[name] = as_messages(builder() if builder is not None else None)
                 for msg in cache[name]:
                     link.send(msg)
+        return min(streams.next_due_us for _, streams in self._links) if self._links else None

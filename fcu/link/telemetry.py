@@ -112,19 +112,33 @@ class VibrationEstimate:
         self._var = [0.0, 0.0, 0.0]
         self.clipping = [0, 0, 0]
         self._last_us: int | None = None
+        self._dt = math.nan  # the step the filter coefficients below are for
+        self._a_floor = self._a_var = 0.0
 
     def update(self, imu: ImuSample) -> None:
         t = imu.time_us
         dt = 0.0025 if self._last_us is None else max(1e-4, min(0.05, (t - self._last_us) * 1e-6))
         self._last_us = t
-        a_floor = dt / (dt + 1.0 / (2 * math.pi * 5.0))
-        a_var = dt / (dt + 1.0 / (2 * math.pi * 2.0))
-        for i, a in enumerate(imu.accel_frd_m_s2):
-            self._floor[i] += a_floor * (a - self._floor[i])
-            d = a - self._floor[i]
-            self._var[i] += a_var * (d * d - self._var[i])
-            if abs(a) > self.CLIP_M_S2:
-                self.clipping[i] += 1
+        if dt != self._dt:  # the coefficients of the usual fixed step, computed once
+            self._dt = dt
+            self._a_floor = dt / (dt + 1.0 / (2 * math.pi * 5.0))
+            self._a_var = dt / (dt + 1.0 / (2 * math.pi * 2.0))
+        a_floor, a_var = self._a_floor, self._a_var
+        floor, var = self._floor, self._var
+        # the three axes spelled out (400 Hz): same arithmetic as a loop over them
+        ax, ay, az = imu.accel_frd_m_s2
+        fx = floor[0] = floor[0] + a_floor * (ax - floor[0])
+        fy = floor[1] = floor[1] + a_floor * (ay - floor[1])
+        fz = floor[2] = floor[2] + a_floor * (az - floor[2])
+        dx, dy, dz = ax - fx, ay - fy, az - fz
+        var[0] += a_var * (dx * dx - var[0])
+        var[1] += a_var * (dy * dy - var[1])
+        var[2] += a_var * (dz * dz - var[2])
+        clip = self.CLIP_M_S2
+        if abs(ax) > clip or abs(ay) > clip or abs(az) > clip:
+            for i, a in enumerate((ax, ay, az)):
+                if abs(a) > clip:
+                    self.clipping[i] += 1
 
     @property
     def vibe_m_s2(self) -> tuple[float, float, float]:

@@ -1,4 +1,4 @@
-"""MAVLink transports of the fcu: UDP out, TCP server, TCP client — one interface for all.
+"""MAVLink transports of the fcu: UDP out, TCP server, stream client — one interface for all.
 
 Every transport is non-blocking and polled by the fcu's loop: `poll()` returns the frames that
 arrived since the last call, parsed by pymavlink, each with the raw bytes exactly as received and
@@ -32,7 +32,10 @@ from fcu.link.signing import (
 )
 
 Peer = tuple[str, int]
-#: Called for every frame on the wire: (link name, "rx"|"tx", peer "host:port", raw bytes).
+#: Where a stream client connects: (host, port) over TCP, or a Unix-domain socket path (str).
+StreamAddress = Peer | str
+#: Called for every frame on the wire: (link name, "rx"|"tx", peer "host:port" or
+#: "unix:/path", raw bytes).
 FrameTap = Callable[[str, str, str, bytes], None]
 
 _RECV_BYTES = 65536
@@ -67,7 +70,9 @@ class Received:
     peer: Peer
 
 
-def _peer_str(peer: Peer) -> str:
+def _peer_str(peer: StreamAddress) -> str:
+    if type(peer) is str:
+        return f"unix:{peer}"
     return f"{peer[0]}:{peer[1]}"
 
 
@@ -335,10 +340,18 @@ class TcpServerLink(Link):
 
 
 class TcpClientLink(Link):
-    """TCP client (the HIL link to the sim on 4560). Blocking sends; non-blocking receives."""
+    """Stream client (the HIL link to the sim): TCP to (host, port), or a Unix-domain stream
+    socket when `remote` is a path (str). Same bytes either way. Blocking sends; non-blocking
+    receives."""
 
     def __init__(
-        self, name: str, remote: Peer, sysid: int, compid: int, *, tap: FrameTap | None = None
+        self,
+        name: str,
+        remote: StreamAddress,
+        sysid: int,
+        compid: int,
+        *,
+        tap: FrameTap | None = None,
     ) -> None:
         super().__init__(name, sysid, compid, tap)
         self.remote = remote
@@ -348,16 +361,27 @@ class TcpClientLink(Link):
     def connected(self) -> bool:
         return self._sock is not None
 
+    @property
+    def unix(self) -> bool:
+        """True for a Unix-domain socket link."""
+        return type(self.remote) is str
+
+    def describe(self) -> str:
+        """The remote as the command line spells it: tcp:HOST:PORT or unix:PATH."""
+        return _peer_str(self.remote) if self.unix else f"tcp:{_peer_str(self.remote)}"
+
     def connect(self, timeout_s: float = 1.0) -> bool:
         """Try once to connect; True on success. The caller retries (wall-clock pacing)."""
-        sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        family = socket.AF_UNIX if self.unix else socket.AF_INET
+        sock = socket.socket(family, socket.SOCK_STREAM)
         sock.settimeout(timeout_s)
         try:
             sock.connect(self.remote)
         except OSError:
             sock.close()
             return False
-        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        if not self.unix:
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         sock.settimeout(None)  # blocking sends; receives use MSG_DONTWAIT
         self._sock = sock
         self._parsers.clear()

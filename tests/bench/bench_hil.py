@@ -24,6 +24,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from fcu.link.hil import HilDecoder as FcuHilDecoder
 from fcu.link.hil import actuator_message
 from fcu.link.hil_codec import actuator_frame
 from fcu.link.hil_transport import HilClientLink, actuator_controls
@@ -39,6 +40,10 @@ from tests.e2e.conftest import start_sim
 pytestmark = pytest.mark.bench
 
 STEP_S = 0.0025
+
+
+def _ignore(_rx) -> None:
+    """on_other for the benchmarks: messages that are not sensor data are dropped."""
 
 
 def _lockstep(sock: socket.socket, steps: int, hover: float) -> float:
@@ -222,6 +227,16 @@ def test_lean_hil_codec_vs_pymavlink_per_frame():
 
     lean_link, ref_link = HilClientLink("hil", ("127.0.0.1", 4560), 1, 1), RefLink("hil", 1, 1)
     lean_dec, ref_dec = HilDecoder(), RefDecoder()
+    fcu_dec, fcu_ref_dec = FcuHilDecoder(), FcuHilDecoder()
+
+    def ref_receive(data):  # pymavlink parser + HilDecoder.feed (what the fcu did before)
+        return [fcu_ref_dec.feed(rx) for rx in ref_link.feed(data)]
+
+    def lean_receive(data):  # the fcu's path now: buffer, walk, decode into the SensorFrame
+        lean_link.feed_bytes(data)
+        while lean_link.next_frame(fcu_dec, _ignore) is not None:
+            pass
+
     cases = [
         ("sim: encode HIL_SENSOR", lambda: enc[False].hil_sensor(readings),
          lambda: enc[True].hil_sensor(readings)),
@@ -232,10 +247,10 @@ def test_lean_hil_codec_vs_pymavlink_per_frame():
         ("fcu: encode HIL_ACTUATOR_CONTROLS",
          lambda: actuator_message(2500, (0.5,) * 4, True).pack(ap),
          lambda: actuator_frame(2500, actuator_controls((0.5,) * 4), 128, 1, 0, 1, 1)),
-        ("fcu: decode HIL_SENSOR", lambda: ref_link.feed(sensor_raw),
-         lambda: lean_link.feed(sensor_raw)),
-        ("fcu: decode a 100 Hz step (4 frames)", lambda: ref_link.feed(step_100hz),
-         lambda: lean_link.feed(step_100hz)),
+        ("fcu: HIL_SENSOR -> SensorFrame", lambda: ref_receive(sensor_raw),
+         lambda: lean_receive(sensor_raw)),
+        ("fcu: a 100 Hz step (4 frames) -> frame", lambda: ref_receive(step_100hz),
+         lambda: lean_receive(step_100hz)),
     ]  # fmt: skip
     print("\nHIL codec, µs per call (best of 7 x 2000, thread CPU time, interleaved):")
     print(f"  {'':<40}{'pymavlink':>10}{'lean':>8}{'ratio':>8}")
@@ -246,3 +261,129 @@ def test_lean_hil_codec_vs_pymavlink_per_frame():
             b = min(b, _min_us(lean, 1000, 3))
         print(f"  {name:<40}{a:>10.1f}{b:>8.1f}{a / b:>7.1f}x")
         assert a > 0 and b > 0
+
+
+def _echo_sim(server: socket.socket, frames: bytes, steps: int) -> None:
+    """A sim stand-in (child process): per step, send one step's frames, wait for one answer."""
+    conn, _ = server.accept()
+    if conn.family == socket.AF_INET:
+        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    for _ in range(steps):
+        conn.sendall(frames)
+        got = b""
+        while not got:
+            got = conn.recv(4096)
+    conn.close()
+
+
+def test_fcu_end_of_tcp_vs_unix_socket_per_lockstep_round_trip(tmp_path):
+    """fcu-side CPU per lockstep round trip (receive + decode one step, send the answer) over
+    loopback TCP and over a Unix-domain socket, against a stand-in sim process that only echoes
+    (so the figure is the fcu end of the link), interleaved TCP, Unix, TCP, Unix."""
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=51)
+    sensor = mavlink2.MAVLink_hil_sensor_message(
+        2500, 0.0, 0.0, -9.8, 0.0, 0.0, 0.0, 0.2, 0.0, 0.4, 1013.0, 0.0, 0.0, 20.0, 0x1FFF, 0
+    ).pack(mav)
+    steps = 6000
+    best: dict[str, float] = {"tcp": math.inf, "unix": math.inf}
+    for rep in range(4):
+        for kind in ("tcp", "unix"):
+            if kind == "tcp":
+                server = socket.create_server(("127.0.0.1", 0))
+                address: object = server.getsockname()[:2]
+            else:
+                address = str(tmp_path / f"sim{rep}.sock")
+                server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+                server.bind(address)
+                server.listen(1)
+            pid = os.fork()
+            if pid == 0:  # the child: echo, then leave without running pytest's teardown
+                try:
+                    _echo_sim(server, sensor, steps)
+                finally:
+                    os._exit(0)
+            server.close()
+            link = HilClientLink("hil", address, 1, 1, recv_timeout_s=2.0)  # type: ignore[arg-type]
+            assert link.connect(2.0)
+            dec = FcuHilDecoder()
+            done = 0
+            t0 = time.process_time()
+            while done < steps:
+                link.receive(wait=True)
+                while (frame := link.next_frame(dec, _ignore)) is not None:
+                    link.send_actuator(frame.time_us, (0.5,) * 4, True)
+                    done += 1
+            cpu_us = (time.process_time() - t0) / steps * 1e6
+            link.close()
+            os.waitpid(pid, 0)
+            best[kind] = min(best[kind], cpu_us)
+    print(
+        f"\nfcu end of the HIL link, CPU per lockstep round trip (best of 4 x {steps}): "
+        f"TCP {best['tcp']:.1f} µs, Unix {best['unix']:.1f} µs "
+        f"({best['tcp'] / best['unix']:.2f}x)"
+    )
+    assert best["tcp"] > 0 and best["unix"] > 0
+
+
+def _proc_cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process so far (Linux /proc; NaN elsewhere)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return math.nan
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _fcu_on(sim_address: str, port: int, params: Path) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "fcu", "--sim", sim_address, "--out", f"127.0.0.1:{port}",
+         "--tcp", "-1", "--no-record", "--params", str(params)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL,
+        env=dict(os.environ, PYTHONUNBUFFERED="1"), cwd=Path(__file__).resolve().parents[2],
+    )  # fmt: skip
+
+
+def test_real_fcu_cpu_per_cycle_over_tcp_and_unix_socket():
+    """The real sim and fcu processes (disarmed on the ground, --speed max): CPU µs per 400 Hz
+    cycle of each process over 8 s of wall time, HIL over loopback TCP vs the sim's Unix socket
+    (`sim serve --unix`, `fcu --sim unix:PATH`), interleaved TCP, Unix, TCP, Unix."""
+    workdir = Path(tempfile.mkdtemp(prefix="bench-fcu-unix-"))
+    rows: dict[str, list[tuple[float, float, float]]] = {"tcp": [], "unix": []}
+    for rep in range(2):
+        for kind in ("tcp", "unix"):
+            sock_path = workdir / f"sim{rep}.sock"
+            sim = start_sim("--airframe", "kisilowski2020", "--unix", str(sock_path))
+            gcs = _free_udp_port()
+            where = sim.address if kind == "tcp" else f"unix:{sock_path}"
+            fcu = _fcu_on(where, gcs.getsockname()[1], workdir / f"{kind}{rep}.parm")
+            rx = mavlink2.MAVLink(None)
+            try:
+                _wait_sim_time(gcs, rx)
+                time.sleep(2.0)  # warm-up
+                t0, _ = _wait_sim_time(gcs, rx)
+                cpu0 = (_proc_cpu_s(fcu.pid), _proc_cpu_s(sim.proc.pid))
+                time.sleep(8.0)
+                t1, _ = _wait_sim_time(gcs, rx)
+                cpu1 = (_proc_cpu_s(fcu.pid), _proc_cpu_s(sim.proc.pid))
+            finally:
+                fcu.send_signal(signal.SIGTERM)
+                try:
+                    fcu.wait(timeout=10.0)
+                except subprocess.TimeoutExpired:
+                    fcu.kill()
+                    fcu.wait()
+                sim.stop()
+                gcs.close()
+            cycles = (t1 - t0) / STEP_S
+            rows[kind].append(
+                ((cpu1[0] - cpu0[0]) / cycles * 1e6, (cpu1[1] - cpu0[1]) / cycles * 1e6,
+                 (t1 - t0) / 8.0)
+            )  # fmt: skip
+    print("\nreal sim + fcu, disarmed, --speed max: CPU µs per 400 Hz cycle (best of 2)")
+    for kind, values in rows.items():
+        fcu_us = min(v[0] for v in values)
+        sim_us = min(v[1] for v in values)
+        rtf = max(v[2] for v in values)
+        print(f"  HIL over {kind:<5} fcu {fcu_us:6.1f}  sim {sim_us:6.1f}  (~{rtf:.1f}x real time)")
+    assert all(v[0] > 0 for values in rows.values() for v in values)

@@ -33,8 +33,10 @@ class _RuntimeCore:
         self.runtime.run_cycle(frame)
         return self.runtime.last_outputs
 
+    statustext_pending = 0  # the GCS link carries them: the Loop never drains any
+
     def drain_statustext(self) -> list:
-        return []  # the GCS link carries them
+        return []
 
 
 class FlyingFcu:

@@ -3,9 +3,11 @@
 Encoding: HIL_ACTUATOR_CONTROLS from `actuator_frame` / `HilClientLink.send_actuator` equals
 pymavlink's `msg.pack(mav)` bytes. Decoding: a byte stream of everything a sim may send (every
 HIL message, NaN fields, trimmed payloads, parameters, MAVLink 1 frames, signed frames, bad
-CRCs, garbage, truncated frames), cut into random chunks, gives through `HilClientLink.feed`
-exactly what the plain pymavlink link parser gives: same frames in the same order, same raw
-bytes, same field values (bit for bit, NaN included), same counters.
+CRCs, garbage, truncated frames), cut into random chunks, gives through the lean receive path
+(`HilClientLink.feed_bytes` + `next_frame`) exactly what the plain pymavlink link parser and
+`HilDecoder.feed` give: the same sensor frames (bit for bit, NaN included) with the same
+decoder state beside them, the same other messages in the same order, the same tapped bytes,
+the same counters. Over real sockets (TCP and Unix) the same path is tapped and counted.
 """
 
 from __future__ import annotations
@@ -18,10 +20,11 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from fcu.link.hil import actuator_message
-from fcu.link.hil_codec import actuator_frame, decode_message, split_frames, x25_crc
+from fcu.link.hil import WIRE_IDS, HilDecoder, actuator_message
+from fcu.link.hil_codec import actuator_frame, x25_crc
 from fcu.link.hil_transport import HilClientLink, actuator_controls
 from fcu.link.transports import Link
+from tests.fuzz.mutators import FrameMutator
 
 NAN = float("nan")
 REMOTE = ("127.0.0.1", 4560)
@@ -64,23 +67,27 @@ def _sim_frames(rng: np.random.Generator, mav) -> list[bytes]:
         return float(rng.normal(0.0, 100.0))
 
     t = int(rng.integers(0, 2**40))
+    lat_e7 = int(rng.integers(-2_000_000_000, 2_000_000_000))  # sometimes out of range
+    eph_cm = int(rng.choice([120, 65535]))  # 65535: unknown
+    cells_mv = [int(rng.choice([16000, 65535])), 65535] + [65535] * 8  # none valid sometimes
+    current_ca = int(rng.choice([1200, -1]))  # -1: unknown
     msgs = [
         mavlink2.MAVLink_hil_sensor_message(
             t, *(f() for _ in range(13)), int(rng.integers(0, 2**13)), int(rng.integers(0, 2))
         ),
         mavlink2.MAVLink_hil_gps_message(
-            t, 3, -353632610, 1491652300, 584000, 120, 200, 0, 150, -50, 10, 0, 12, 0, 0
+            t, 3, lat_e7, 1491652300, 584000, eph_cm, 200, 0, 150, -50, 10, 0, 12, 0, 0
         ),
         mavlink2.MAVLink_hil_state_quaternion_message(
             t, [f(), f(), f(), f()], f(), f(), f(), 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11
         ),
-        mavlink2.MAVLink_battery_status_message(
-            0, 0, 1, 32767, [16000, 65535] + [65535] * 8, 1200, 50, 7, 88
-        ),
+        mavlink2.MAVLink_battery_status_message(0, 0, 1, 32767, cells_mv, current_ca, 50, 7, 88),
         mavlink2.MAVLink_esc_telemetry_1_to_4_message(
             [0] * 4, [1600] * 4, [100, 0, 3, 4], [0] * 4, [9000, 9100, 0, 0], [0] * 4
         ),
-        mavlink2.MAVLink_debug_float_array_message(t, b"TRUTH", 1, [f() for _ in range(58)]),
+        mavlink2.MAVLink_debug_float_array_message(
+            t, b"TRUTH" if rng.random() < 0.8 else b"OTHER", 1, [f() for _ in range(58)]
+        ),
         mavlink2.MAVLink_param_value_message(b"SIM_SPEEDUP", 1.0, 9, 40, 3),
         mavlink2.MAVLink_heartbeat_message(1, 2, 3, 4, 5, 3),
     ]
@@ -144,48 +151,126 @@ def _chunks(steps: list[bytes], rng: np.random.Generator) -> list[bytes]:
     return out
 
 
+def _bits(value):
+    """A frame, sample or value as nested tuples with floats as their bits (NaN, -0.0 exact)."""
+    if isinstance(value, float):
+        return struct.pack("<d", value)
+    if isinstance(value, list | tuple):
+        return tuple(_bits(v) for v in value)
+    fields = getattr(value, "__dataclass_fields__", None)
+    if fields is not None:
+        return (type(value).__name__, *(_bits(getattr(value, n)) for n in fields))
+    return value
+
+
+def _decoder_state(dec: HilDecoder):
+    return _bits((dec.esc_rpm, dec.truth_array, dec.last_time_us, dec.counters))
+
+
+class _Lean:
+    """The lean receive path with no socket: chunks in, (frame, decoder state) and others out."""
+
+    def __init__(self) -> None:
+        self.link = HilClientLink("hil", REMOTE, 1, 1)
+        self.dec = HilDecoder()
+        self.tapped: list[bytes] = []
+        self.link.tap = lambda link, direction, peer, raw: self.tapped.append(raw)
+        self.events: list = []
+
+    def feed(self, chunk: bytes) -> None:
+        self.link.feed_bytes(chunk)
+        while (frame := self.link.next_frame(self.dec, self._other)) is not None:
+            self.events.append(("frame", _bits(frame), _decoder_state(self.dec)))
+
+    def _other(self, rx) -> None:
+        self.events.append(("other", rx.raw, _fields(rx.msg)))
+
+
+class _Reference:
+    """The reference: pymavlink for every byte, `HilDecoder.feed` on each message."""
+
+    def __init__(self) -> None:
+        self.link, self.dec = _PymavlinkLink(), HilDecoder()
+        self.tapped: list[bytes] = []
+        self.link.tap = lambda link, direction, peer, raw: self.tapped.append(raw)
+        self.events: list = []
+
+    def feed(self, chunk: bytes) -> None:
+        for rx in self.link.feed(chunk):
+            frame = self.dec.feed(rx)
+            if frame is not None:
+                self.events.append(("frame", _bits(frame), _decoder_state(self.dec)))
+            elif rx.msg.get_msgId() not in WIRE_IDS:  # the others the runtime is handed
+                self.events.append(("other", rx.raw, _fields(rx.msg)))
+
+
+def _same(lean: _Lean, ref: _Reference) -> None:
+    assert lean.events == ref.events
+    assert lean.tapped == ref.tapped  # the recorder sees every frame, byte for byte
+    for name in ("rx_frames", "rx_bad", "rx_bytes", "peers_seen"):
+        assert getattr(lean.link.counters, name) == getattr(ref.link.counters, name), name
+    assert _decoder_state(lean.dec) == _decoder_state(ref.dec)
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
-def test_lean_feed_gives_what_pymavlink_gives_frame_for_frame(seed):
-    steps = _stream(seed)
-    lean, ref = HilClientLink("hil", REMOTE, 1, 1), _PymavlinkLink()
-    tapped: list[bytes] = []
-    lean.tap = lambda link, direction, peer, raw: tapped.append(raw)
-    got, want = [], []
-    for chunk in _chunks(steps, np.random.default_rng(seed + 100)):
-        got += lean.feed(chunk)
-        want += ref.feed(chunk)
-    assert len(got) == len(want) > 300
-    for g, w in zip(got, want, strict=True):
-        assert g.raw == w.raw
-        assert _fields(g.msg) == _fields(w.msg)
-    assert tapped == [w.raw for w in want]  # the recorder sees every frame, byte for byte
-    for name in ("rx_frames", "rx_bad", "rx_bytes"):
-        assert getattr(lean.counters, name) == getattr(ref.counters, name), name
-    assert lean.lean_frames > len(want) // 3  # the fast path did much of the work
+def test_lean_receive_gives_what_pymavlink_and_the_decoder_give(seed):
+    lean, ref = _Lean(), _Reference()
+    for chunk in _chunks(_stream(seed), np.random.default_rng(seed + 100)):
+        lean.feed(chunk)
+        ref.feed(chunk)
+    frames = sum(1 for e in ref.events if e[0] == "frame")
+    assert frames > 30 and len(ref.events) > 120
+    _same(lean, ref)
+    assert ref.dec.counters.rejected > 0 and ref.link.counters.rx_bad > 0
+    assert lean.link.lean_frames > len(ref.tapped) // 3  # the fast path did much of the work
 
 
-def test_clean_step_is_split_and_crc_checked_without_pymavlink():
+def test_lean_receive_matches_pymavlink_on_fuzzed_sim_traffic():
+    rng = np.random.default_rng(21)
+    types = ["HIL_SENSOR", "HIL_GPS", "HIL_STATE_QUATERNION", "BATTERY_STATUS",
+             "ESC_TELEMETRY_1_TO_4", "DEBUG_FLOAT_ARRAY", "PARAM_VALUE"]  # fmt: skip
+    mut = FrameMutator(rng, types=types, src_system=1, src_component=51)
+    lean, ref = _Lean(), _Reference()
+    for _ in range(3000):
+        data = mut.mutant().data
+        lean.feed(data)
+        ref.feed(data)
+    _same(lean, ref)
+    assert sum(1 for e in ref.events if e[0] == "frame") > 40 and ref.link.counters.rx_bad > 0
+    assert lean.link.lean_frames > 300, lean.link.lean_frames
+
+
+def test_a_clean_step_is_decoded_without_pymavlink_and_a_bad_crc_goes_to_it():
     mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=51)
     frames = _sim_frames(np.random.default_rng(5), mav)
+    lean, ref = _Lean(), _Reference()
+    lean.feed(b"".join(frames))
+    ref.feed(b"".join(frames))
+    _same(lean, ref)
+    param_and_heartbeat = 2  # clean, but not HIL messages: one whole frame each to pymavlink
+    assert lean.link.lean_frames == len(frames) - param_and_heartbeat
+    assert lean.link.counters.rx_frames == len(frames) and lean.link.counters.rx_bad == 0
+    assert [e[0] for e in lean.events][-2:] == ["other", "other"]
+    bad = bytearray(b"".join(frames))
+    bad[len(frames[0]) + 12] ^= 1  # a payload byte of the second frame (HIL_GPS)
+    lean, ref = _Lean(), _Reference()
+    lean.feed(bytes(bad))
+    ref.feed(bytes(bad))
+    _same(lean, ref)
+    assert lean.link.lean_frames == 1 and lean.link.counters.rx_bad >= 1
+    assert lean.link.counters.rx_frames == len(frames) - 1
+
+
+def test_a_partial_frame_waits_in_the_buffer_for_its_rest():
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=51)
+    frames = _sim_frames(np.random.default_rng(8), mav)
     data = b"".join(frames)
-    found, rest = split_frames(data)
-    assert rest == len(data)
-    assert [data[s:e] for _, s, e in found] == frames
-    bad = bytearray(data)
-    bad[len(frames[0]) + 12] ^= 1  # a payload byte of the second frame
-    found, rest = split_frames(bytes(bad))
-    assert len(found) == 1 and rest == len(frames[0])
-
-
-def test_decode_message_builds_the_message_pymavlink_builds():
-    mav = mavlink2.MAVLink(None, srcSystem=7, srcComponent=51)
-    msg = mavlink2.MAVLink_debug_float_array_message(99, b"TRUTH", 1, [NAN] + [0.0] * 57)
-    raw = msg.pack(mav)
-    want = mavlink2.MAVLink(None).parse_buffer(raw)[0]
-    got = decode_message(raw)
-    assert _fields(got) == _fields(want)
-    assert got.name == "TRUTH" and bytes(got.get_msgbuf()) == raw
-    assert got.get_seq() == want.get_seq() and got.get_crc() == want.get_crc()
+    lean, ref = _Lean(), _Reference()
+    for i in range(len(data)):  # one byte at a time
+        lean.feed(data[i : i + 1])
+        ref.feed(data[i : i + 1])
+    _same(lean, ref)
+    assert lean.link.lean_frames == len(frames) - 2 and lean.link.counters.rx_bad == 0
 
 
 @pytest.mark.parametrize(
@@ -210,11 +295,34 @@ def test_x25_crc_is_mavlinks():
     assert x25_crc(data, 47) == mavlink2.x25crc(data + bytes([47])).crc
 
 
-def test_send_actuator_and_poll_over_tcp_are_tapped_and_counted():
-    server = socket.create_server(("127.0.0.1", 0))
-    link = HilClientLink("hil", server.getsockname()[:2], 1, 1)
-    taps: list[tuple[str, bytes]] = []
-    link.tap = lambda name, direction, peer, raw: taps.append((direction, raw))
+def _server(kind: str, tmp_path) -> tuple[socket.socket, object]:
+    """A listening sim end: TCP on an ephemeral loopback port, or a Unix socket in tmp_path."""
+    if kind == "tcp":
+        server = socket.create_server(("127.0.0.1", 0))
+        return server, server.getsockname()[:2]
+    path = str(tmp_path / "sim.sock")
+    server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    server.bind(path)
+    server.listen(1)
+    return server, path
+
+
+def _sim_step(rng: np.random.Generator, mav, t_us: int) -> list[bytes]:
+    """One step as the sim orders it: the other messages, then a finite HIL_SENSOR last."""
+    others = _sim_frames(rng, mav)[1:]
+    sensor = mavlink2.MAVLink_hil_sensor_message(
+        t_us, 0.0, 0.0, -9.8, 0.0, 0.0, 0.0, 0.2, 0.0, 0.4, 1013.0, 0.0, 0.0, 20.0, 0x1FFF, 0
+    )
+    return [*others, sensor.pack(mav)]
+
+
+@pytest.mark.parametrize("kind", ["tcp", "unix"])
+def test_send_actuator_and_receive_over_a_socket_are_tapped_and_counted(kind, tmp_path):
+    server, address = _server(kind, tmp_path)
+    link = HilClientLink("hil", address, 1, 1, recv_timeout_s=2.0)
+    taps: list[tuple[str, str, bytes]] = []
+    link.tap = lambda name, direction, peer, raw: taps.append((direction, peer, raw))
+    dec, others = HilDecoder(), []
     try:
         assert link.connect(1.0)
         conn, _ = server.accept()
@@ -230,22 +338,50 @@ def test_send_actuator_and_poll_over_tcp_are_tapped_and_counted():
             got += conn.recv(4096)
         assert got == want
         sim = mavlink2.MAVLink(None, srcSystem=1, srcComponent=51)
-        frames = _sim_frames(np.random.default_rng(9), sim)
-        conn.sendall(b"".join(frames))
-        assert link.wait_readable(2.0)
-        received = []
-        while len(received) < len(frames):
-            assert link.wait_readable(2.0)
-            received += link.poll()
-        assert [r.raw for r in received] == frames
-        assert [raw for d, raw in taps if d == "tx"] == [first, second]
-        assert [raw for d, raw in taps if d == "rx"] == frames
-        assert link.counters.tx_frames == 2 and link.counters.rx_frames == len(frames)
+        steps = [_sim_step(np.random.default_rng(9 + i), sim, 2500 * (i + 1)) for i in range(3)]
+        sensor_times = []
+        for frames in steps:
+            conn.sendall(b"".join(frames))
+            frame = None
+            while frame is None:
+                assert link.receive(wait=True)  # blocks until bytes come (2 s at most)
+                frame = link.next_frame(dec, others.append)
+            sensor_times.append(frame.time_us)
+            assert link.next_frame(dec, others.append) is None  # the rest: no other frame
+        all_frames = [f for frames in steps for f in frames]
+        assert sensor_times == [2500, 5000, 7500]
+        assert [rx.msg.get_type() for rx in others] == ["PARAM_VALUE", "HEARTBEAT"] * 3
+        peer = f"unix:{address}" if kind == "unix" else f"127.0.0.1:{address[1]}"
+        assert link.describe() == (peer if kind == "unix" else f"tcp:{peer}")
+        assert [raw for d, _, raw in taps if d == "tx"] == [first, second]
+        assert [raw for d, _, raw in taps if d == "rx"] == all_frames
+        assert {p for _, p, _ in taps} == {peer}  # the recorded peer of the HIL link
+        assert link.counters.tx_frames == 2 and link.counters.rx_frames == len(all_frames)
+        assert link.lean_frames == 2 + 3 * (len(steps[0]) - 2)
+        assert not link.receive(wait=False)  # nothing more there: no blocking
         conn.close()
-        assert link.wait_readable(2.0)
-        link.poll()
+        assert not link.receive(wait=True)
         assert not link.connected  # the sim went away: the runtime reconnects
-        assert not link.wait_readable(0.0)
+        assert link.next_frame(dec, others.append) is None
     finally:
         link.close()
         server.close()
+
+
+def test_a_silent_sim_times_the_blocking_receive_out():
+    server = socket.create_server(("127.0.0.1", 0))
+    link = HilClientLink("hil", server.getsockname()[:2], 1, 1, recv_timeout_s=0.01)
+    try:
+        assert link.connect(1.0)
+        conn, _ = server.accept()
+        assert not link.receive(wait=True)  # SO_RCVTIMEO ran out: nothing, still connected
+        assert link.connected
+        conn.close()
+    finally:
+        link.close()
+        server.close()
+
+
+def test_a_missing_unix_socket_is_a_failed_connect_not_an_error(tmp_path):
+    link = HilClientLink("hil", str(tmp_path / "nobody.sock"), 1, 1)
+    assert not link.connect(0.1) and not link.connected

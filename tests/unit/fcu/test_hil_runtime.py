@@ -1,4 +1,4 @@
-"""The fcu loop's lockstep path over real loopback sockets: the test plays the sim (TCP) and a GCS.
+"""The fcu loop's lockstep path over real sockets: the test plays the sim (TCP or Unix) and a GCS.
 
 While sensor frames keep coming the loop blocks on the sim socket alone and looks at the GCS
 sockets on a 10 ms grid of *sim* time; when no frame comes (the sim is held at SIM_STOP_AT)
@@ -14,6 +14,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from fcu.app import FcuConfig, build_fcu
+from fcu.cli import _sim_address, build_parser
 from fcu.link.hil_transport import HilClientLink
 from fcu.runtime import GCS_POLL_PERIOD_US
 
@@ -23,11 +24,18 @@ FRAME_US = 2_500
 
 
 class FakeSim:
-    """A TCP listener the fcu connects to; sends HIL_SENSOR, reads the answers."""
+    """A listener the fcu connects to (TCP, or a Unix socket at `unix_path`); sends HIL_SENSOR,
+    reads the answers."""
 
-    def __init__(self) -> None:
-        self.server = socket.create_server(("127.0.0.1", 0))
-        self.address = self.server.getsockname()[:2]
+    def __init__(self, unix_path: str | None = None) -> None:
+        if unix_path is None:
+            self.server = socket.create_server(("127.0.0.1", 0))
+            self.address: tuple[str, int] | str = self.server.getsockname()[:2]
+        else:
+            self.server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            self.server.bind(unix_path)
+            self.server.listen(1)
+            self.address = unix_path
         self.conn: socket.socket | None = None
         self.mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=51)
         self.rx = mavlink2.MAVLink(None)
@@ -56,9 +64,9 @@ class FakeSim:
         self.server.close()
 
 
-@pytest.fixture
-def stack(tmp_path):
-    sim = FakeSim()
+@pytest.fixture(params=["tcp", "unix"])
+def stack(request, tmp_path):
+    sim = FakeSim(str(tmp_path / "sim.sock") if request.param == "unix" else None)
     gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     gcs.bind(("127.0.0.1", 0))
     gcs.setblocking(False)
@@ -149,3 +157,25 @@ def test_sim_closing_the_link_drops_to_the_reconnect_path(stack):
         if not runtime.hil.connected:
             break
     assert not runtime.hil.connected and not runtime._sim_streaming
+
+
+def test_sim_parameter_values_reach_the_gcs_side_between_sensor_frames(stack):
+    runtime, sim, _gcs = stack
+    seen = []
+    runtime.gcs.on_sim_param_value(seen.append)
+    param = _M.MAVLink_param_value_message(b"SIM_STOP_AT", 0.0, 9, 40, 3).pack(sim.mav)
+    sim.mav.seq = (sim.mav.seq + 1) % 256
+    sim.conn.sendall(param)
+    _step(runtime, sim, FRAME_US)  # the sensor frame after it runs its cycle as usual
+    assert [m.param_id for m in seen] == ["SIM_STOP_AT"]
+    assert runtime.decoder.counters.other == 1 and runtime.cycles == 1
+
+
+def test_sim_address_option_takes_tcp_and_unix_forms():
+    parser = build_parser()
+    assert _sim_address("tcp:127.0.0.1:4561", parser) == ("127.0.0.1", 4561)
+    assert _sim_address("10.0.0.2:4560", parser) == ("10.0.0.2", 4560)
+    assert _sim_address("unix:/tmp/q/sim.sock", parser) == "/tmp/q/sim.sock"
+    for bad in ("unix:", "tcp:nohost", "tcp:127.0.0.1:99999"):
+        with pytest.raises(SystemExit):
+            _sim_address(bad, parser)

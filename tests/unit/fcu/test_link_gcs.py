@@ -7,6 +7,7 @@ pymavlink, MAVLink 1 or 2). No sim process, no wall-clock assertions.
 
 from __future__ import annotations
 
+import itertools
 import math
 import socket
 import time
@@ -456,3 +457,42 @@ def test_motor_test_order_throttle_types_and_refusals():
     assert mt.start(instance=1, count=0, **dict(kw, armed=True)) == 2
     assert mt.start(instance=1, count=0, **dict(kw, timeout_s=math.nan)) == 2
     assert mt.start(instance=1, count=0, **dict(kw, throttle_type=2)) == 3  # pilot: no RC
+
+
+def test_scheduled_hooks_run_only_when_due_in_registration_order():
+    from fcu.link.gcs import GcsEndpoint
+
+    gcs = GcsEndpoint([], sysid=1)
+    calls: list[tuple[str, int]] = []
+    gcs.on_each_cycle(lambda f: calls.append(("every", f.time_us)))
+    wake = gcs.on_due(lambda f: calls.append(("due", f.time_us)) or f.time_us + 10_000)
+    gcs.on_due(lambda f: calls.append(("asleep", f.time_us)))  # returns None: sleeps
+    gcs.on_each_cycle(lambda f: calls.append(("last", f.time_us)))
+    for t in range(0, 30_000, FRAME_US):
+        gcs.on_cycle(frame_at(t))
+    due = [t for kind, t in calls if kind == "due"]
+    assert due == [0, 10_000, 20_000]  # on its schedule only, never in between
+    assert [t for kind, t in calls if kind == "asleep"] == [0]  # once, then not until woken
+    assert [t for kind, t in calls if kind == "every"] == list(range(0, 30_000, FRAME_US))
+    # on a cycle where a scheduled hook runs, all hooks run in registration order
+    at_10ms = [kind for kind, t in calls if t == 10_000]
+    assert at_10ms == ["every", "due", "last"]
+    calls.clear()
+    wake(0)  # something changed outside the hook: it runs on the next cycle
+    gcs.on_cycle(frame_at(30_000))
+    gcs.on_cycle(frame_at(32_500))
+    assert [t for kind, t in calls if kind == "due"] == [30_000]
+
+
+def test_streams_keep_their_rates_with_cycles_skipped_between_sends(fcu):
+    streams = fcu.runtime.protocols["streams"]
+    streams.streams_of(fcu.link).set_rate("ATTITUDE", 20.0)  # wakes the scheduled stream hook
+    fcu.clear()
+    fcu.run_s(1.0)
+    times_ms = [m.time_boot_ms for m in fcu.of_type("ATTITUDE")]
+    assert len(times_ms) == 20
+    assert {b - a for a, b in itertools.pairwise(times_ms)} == {50}  # exactly every 50 ms
+    streams.streams_of(fcu.link).set_rate("ATTITUDE", 0.0)
+    fcu.clear()
+    fcu.run_s(0.5)
+    assert fcu.of_type("ATTITUDE") == [] and fcu.of_type("GLOBAL_POSITION_INT")  # others go on

@@ -39,6 +39,12 @@ Instance i (0-based) gets:
   ``lat,lon,alt`` (deg, deg, m AMSL, absolute); blank lines and ``#`` comments are ignored.
 
 With ``-n 1`` (the default) nothing is offset or renamed: the stack is exactly the single vehicle.
+
+The HIL link between a pair (``--sim-link``): ``tcp`` (the fcu connects to the sim's TCP port) or
+``unix``: the launcher makes a private temporary directory (mode 0700, removed at exit) and gives
+each pair its own Unix-domain socket in it (``sim serve --unix PATH``, ``fcu --sim unix:PATH``),
+cheaper per lockstep step than loopback TCP. Either way every sim keeps listening on its TCP
+port (4560+i), printed as the place an external autopilot (PX4 SITL) may connect.
 """
 
 from __future__ import annotations
@@ -47,9 +53,11 @@ import argparse
 import math
 import os
 import queue
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable
@@ -66,6 +74,11 @@ READY_TIMEOUT_PER_VEHICLE_S = 15.0  # a fleet starts 2N interpreters on few core
 DEFAULT_OUTS = ("127.0.0.1:14550", "127.0.0.1:14540")
 MAX_FLEET = 250  # sysids stay in 1..255 and ports below 65536 with the defaults
 _WATCHED = ("sim: airframe ", "sim: listening on tcp:", "fcu: ready")
+SIM_LINKS = ("tcp", "unix")
+#: The launcher's own sim/fcu link. `--sim-link unix` (a private Unix socket per pair: `sim serve
+#: --unix PATH`, `fcu --sim unix:PATH`) works end to end; the default stays "tcp": in the stack
+#: benchmark the two measured the same (16.7x vs 16.5x real time, interleaved).
+DEFAULT_SIM_LINK = "tcp"
 
 
 @dataclass
@@ -93,6 +106,7 @@ class VehiclePlan:
     record: str | None  # explicit MCAP path, None = per --flights-dir / --no-record
     home: str | None  # LAT,LON,ALT for the sim's --home, None = the sim's default
     foxglove: str | None
+    unix_path: str | None = None  # the pair's private HIL socket (--sim-link unix)
 
     @property
     def sim_name(self) -> str:
@@ -128,6 +142,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed for sensor noise and turbulence")
     p.add_argument("--spawn-alt", type=float, default=0.0, help="start this many metres up")
     p.add_argument("--sim-port", type=int, default=4560, help="sim HIL TCP port (0 = any free)")
+    p.add_argument(
+        "--sim-link",
+        choices=SIM_LINKS,
+        default=DEFAULT_SIM_LINK,
+        help="the HIL link of each sim/fcu pair: loopback TCP, or a private Unix socket (the sim "
+        "keeps its TCP port for external autopilots either way)",
+    )
     p.add_argument(
         "--out",
         action="append",
@@ -463,6 +484,11 @@ def _stop(children: list[Child], timeout_s: float = 5.0) -> None:
             c.proc.wait()
 
 
+def with_unix_paths(plans: list[VehiclePlan], folder: str) -> list[VehiclePlan]:
+    """The plans with one HIL socket each in `folder`: sim.sock, or sim<i>.sock in a fleet."""
+    return [replace(p, unix_path=os.path.join(folder, f"{p.sim_name}.sock")) for p in plans]
+
+
 def _sim_cmd(args: argparse.Namespace, plan: VehiclePlan) -> list[str]:
     cmd = [
         sys.executable, "-m", "sim", "serve",
@@ -476,11 +502,14 @@ def _sim_cmd(args: argparse.Namespace, plan: VehiclePlan) -> list[str]:
         cmd += [f"--home={plan.home}"]  # '=': a southern latitude starts with '-'
     if args.stop_at > 0.0:
         cmd += ["--stop-at", repr(args.stop_at)]
+    if plan.unix_path:
+        cmd += ["--unix", plan.unix_path]
     return cmd
 
 
 def _fcu_cmd(args: argparse.Namespace, plan: VehiclePlan, sim_port: str, frame: str) -> list[str]:
-    cmd = [sys.executable, "-m", "fcu", "--sim", f"tcp:127.0.0.1:{sim_port}"]
+    sim = f"unix:{plan.unix_path}" if plan.unix_path else f"tcp:127.0.0.1:{sim_port}"
+    cmd = [sys.executable, "-m", "fcu", "--sim", sim]
     cmd += ["--sysid", str(plan.sysid), "--frame", frame]
     for out in plan.outs:
         cmd += ["--out", out]
@@ -498,7 +527,7 @@ def _fcu_cmd(args: argparse.Namespace, plan: VehiclePlan, sim_port: str, frame: 
     return cmd
 
 
-def _print_single(plan: VehiclePlan, ready: str) -> None:
+def _print_single(plan: VehiclePlan, ready: str, sim_port: str) -> None:
     outs = plan.outs
     print("quadsitl: stack is up", flush=True)
     print(f"  QGroundControl / MAVProxy: udp {outs[0]}  (mavproxy.py --master=udp:{outs[0]})")
@@ -506,6 +535,8 @@ def _print_single(plan: VehiclePlan, ready: str) -> None:
         print(f"  MAVSDK / API:              udp://:{outs[1].rsplit(':', 1)[1]}")
     if plan.tcp_port >= 0:
         print(f"  TCP (Mission Planner):     tcp:127.0.0.1:{plan.tcp_port}")
+    link = f"; our fcu on unix:{plan.unix_path}" if plan.unix_path else ""
+    print(f"  Sim HIL (external autopilot, PX4 simulator_mavlink): tcp:127.0.0.1:{sim_port}{link}")
     if ready:
         print(f"  {ready}")
     if plan.foxglove:
@@ -539,6 +570,21 @@ def main(argv: list[str] | None = None) -> int:
         plans = plan_fleet(args)
     except ValueError as exc:
         parser.error(str(exc))
+    private_dir = None
+    if args.sim_link == "unix":  # one HIL socket per pair, in a directory only we can enter
+        private_dir = tempfile.mkdtemp(prefix="quadsitl-hil-")
+        plans = with_unix_paths(plans, private_dir)
+    try:
+        return _supervise(args, parser, plans)
+    finally:
+        if private_dir is not None:
+            shutil.rmtree(private_dir, ignore_errors=True)
+
+
+def _supervise(
+    args: argparse.Namespace, parser: argparse.ArgumentParser, plans: list[VehiclePlan]
+) -> int:
+    """Start every pair, print where to connect, and watch the children until the end."""
     fleet = len(plans) > 1
     if not args.force:
         for plan in plans:
@@ -616,7 +662,7 @@ def main(argv: list[str] | None = None) -> int:
         records = [r.split("recording:", 1)[-1].strip() for r in readies]
         _print_fleet(plans, sim_ports, records)
     else:
-        _print_single(plans[0], readies[0])
+        _print_single(plans[0], readies[0], sim_ports[0])
 
     # Supervise: any child ending ends the stack, unless --restart starts it again.
     respawn: dict[str, Callable[[int], list[str]]] = {}

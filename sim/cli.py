@@ -1,6 +1,6 @@
 """`sim` command line: serve the HIL lockstep simulator, list airframes, linearize about hover.
 
-    sim [serve] [--airframe NAME|FILE] [--port 4560] [--speed 1|N|max] [--stop-at S] ...
+    sim [serve] [--airframe NAME|FILE] [--port 4560] [--unix PATH] [--speed 1|N|max] ...
     sim airframes
     sim linearize --airframe NAME [--out fig.png]
     sim json [--port 9002] [--airframe NAME] [--home LAT,LON,ALT] [--speed 1|N|max]  (ArduPilot)
@@ -159,6 +159,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     serve.add_argument("--bind", default="127.0.0.1", help="listen address (default loopback)")
     serve.add_argument("--port", type=_port, default=4560, help="TCP port; 0 = pick a free one")
+    serve.add_argument(
+        "--unix",
+        metavar="PATH",
+        default=None,
+        help="also listen on a Unix-domain stream socket at PATH (same protocol; the first "
+        "autopilot on either is served; removed at exit; a non-socket PATH is refused)",
+    )
     serve.add_argument(
         "--physics-rate",
         type=_positive_float,
@@ -337,17 +344,23 @@ def cmd_serve(args: argparse.Namespace) -> int:
         apply_wind=wind.apply,
     )
     session = HilSession(world, encoder=encoder, rates=rates)
+    if args.unix is not None and not args.unix.strip():
+        return _fail("--unix needs a path")
     try:
         server = HilServer(
             session,
             bind=args.bind,
             port=args.port,
+            unix_path=args.unix,
             speed=args.speed,
             clock=PacedClock(1.0 if args.speed is None else args.speed),
             reset_on_connect=args.reset_on_connect,
         )
+    except ValueError as exc:
+        return _fail(f"--unix: {exc}")
     except OSError as exc:
-        return _fail(f"cannot listen on {args.bind}:{args.port}: {exc.strerror or exc}")
+        where = f"{args.bind}:{args.port}" + (f" and unix:{args.unix}" if args.unix else "")
+        return _fail(f"cannot listen on {where}: {exc.strerror or exc}")
     server.install_signal_handlers()
     print(
         f"sim: airframe {airframe.name} (frame {airframe.frame}), {1e6 / step_us:g} Hz steps "

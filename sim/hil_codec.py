@@ -110,6 +110,170 @@ def lean_frame(cls, fields: tuple, seq: int, sysid: int, compid: int) -> bytes:
     return pack_frame(plan.msg_id, plan.crc_extra, payload, seq, sysid, compid)
 
 
+class FramePlan:
+    """One message type laid out for packing straight into the caller's buffer.
+
+    The MAVLink 2 header and the payload are one `struct` (only the length and sequence bytes
+    vary), so a frame costs one `pack_into`, a trailing-zero trim and one CRC call over the
+    buffer in place: no intermediate bytes objects. `wire_values(fields)` flattens constructor
+    order fields to wire order when the message has arrays or reordered fields.
+    """
+
+    __slots__ = (
+        "crc_extra", "defaults", "flat", "id_hi", "id_lo", "msg_id", "parts", "payload_len",
+        "struct",
+    )  # fmt: skip
+
+    def __init__(self, cls) -> None:
+        pack = _PackPlan(cls)
+        self.msg_id = cls.id
+        self.id_lo = cls.id & 0xFFFF
+        self.id_hi = cls.id >> 16
+        self.crc_extra = cls.crc_extra
+        self.payload_len = pack.struct.size
+        self.struct = struct.Struct(_HEADER.format + cls.unpacker.format.lstrip("<"))
+        self.flat = pack.flat
+        self.parts = pack.parts
+        # Trailing (extension) fields a caller leaves out are zero, as pymavlink's defaults.
+        zero = pack.struct.unpack(bytes(pack.struct.size))
+        defaults: list = [None] * len(pack.parts)
+        k = 0
+        for arg, n in pack.parts:
+            defaults[arg] = zero[k : k + n] if n else zero[k]
+            k += n or 1
+        self.defaults = tuple(defaults)
+
+    @property
+    def max_frame_len(self) -> int:
+        """Bytes of the longest (untrimmed, unsigned) frame of this message."""
+        return HEADER_LEN + self.payload_len + CRC_LEN
+
+    def wire_values(self, fields: tuple) -> tuple:
+        """Constructor-order `fields` (arrays as sequences) -> the payload struct's values.
+
+        Trailing fields left out (MAVLink 2 extensions) are zero, as pymavlink's defaults.
+        """
+        if len(fields) < len(self.defaults):
+            fields = (*fields, *self.defaults[len(fields) :])
+        if self.flat:
+            return fields
+        values: list = []
+        for arg, n in self.parts:
+            if n:
+                values.extend(fields[arg][:n])
+            else:
+                values.append(fields[arg])
+        return tuple(values)
+
+
+_FRAME_PLANS: dict[type, FramePlan] = {}
+
+
+def frame_plan(cls) -> FramePlan:
+    """The (cached) `FramePlan` of a pymavlink message class."""
+    plan = _FRAME_PLANS.get(cls)
+    if plan is None:
+        plan = _FRAME_PLANS[cls] = FramePlan(cls)
+    return plan
+
+
+def write_frame(
+    plan: FramePlan,
+    buf: bytearray,
+    view: memoryview,
+    offset: int,
+    seq: int,
+    sysid: int,
+    compid: int,
+    values: tuple,
+) -> int:
+    """Pack one unsigned MAVLink 2 frame into `buf` at `offset`; returns the offset after it.
+
+    `view` is `memoryview(buf)` (kept by the caller: the CRC reads the buffer in place);
+    `values` are the payload struct's values in wire order. Same bytes as `pack_frame`. `buf`
+    needs `plan.max_frame_len` bytes free at `offset`.
+    """
+    start = offset + HEADER_LEN
+    end = start + plan.payload_len
+    plan.struct.pack_into(
+        buf, offset, MAGIC_V2, plan.payload_len, 0, 0, seq, sysid, compid, plan.id_lo,
+        plan.id_hi, *values,
+    )  # fmt: skip
+    if buf[end - 1] == 0:  # MAVLink 2 trims trailing zeros (keeping one byte), found in C
+        end = start + max(1, len(view[start:end].tobytes().rstrip(b"\0")))
+    buf[offset + 1] = end - start
+    buf[end] = plan.crc_extra  # the CRC covers len..payload, then CRC_EXTRA: one call in place
+    crc = mcrf4xx(view[offset + 1 : end + 1])
+    buf[end] = crc & 0xFF
+    buf[end + 1] = crc >> 8
+    return end + 2
+
+
+def finish_frame(
+    plan: FramePlan,
+    buf: bytearray,
+    view: memoryview,
+    offset: int,
+    seq: int,
+    sysid: int,
+    compid: int,
+) -> int:
+    """Header, trim and CRC of a frame whose whole untrimmed payload the caller already wrote
+    at `offset + HEADER_LEN` (e.g. an array copied in by numpy); returns the offset after it."""
+    _HEADER.pack_into(
+        buf, offset, MAGIC_V2, plan.payload_len, 0, 0, seq, sysid, compid, plan.id_lo, plan.id_hi
+    )
+    start = offset + HEADER_LEN
+    end = start + plan.payload_len
+    if buf[end - 1] == 0:
+        end = start + max(1, len(view[start:end].tobytes().rstrip(b"\0")))
+    buf[offset + 1] = end - start
+    buf[end] = plan.crc_extra
+    crc = mcrf4xx(view[offset + 1 : end + 1])
+    buf[end] = crc & 0xFF
+    buf[end + 1] = crc >> 8
+    return end + 2
+
+
+_ACTUATOR_HEAD = struct.Struct("<QQffff")  # time_usec, flags, controls[0..3]: the first 32 bytes
+_ACTUATOR_EXTRA = bytes((_ACTUATOR.crc_extra,))
+_ACTUATOR_LEN = _ACTUATOR_STRUCT.size  # 81: the mode byte is the last
+assert HIL_ACTUATOR_CONTROLS_ID < 256  # one msgid byte to compare
+
+
+def clean_actuator_frame(data: bytes | bytearray | memoryview) -> tuple | None:
+    """(time_usec, flags, c0, c1, c2, c3, mode) if `data` is exactly one clean frame.
+
+    Clean: one unsigned MAVLink 2 HIL_ACTUATOR_CONTROLS frame with a good CRC and a payload of
+    1..81 bytes (trailing zeros trimmed; what is trimmed reads as zero). None for
+    anything else (more or fewer bytes, other messages, a bad CRC): the caller parses it the
+    general way. The per-step answer of a lockstep autopilot is such a frame; this is its
+    decode without a frame walk, a parser or message objects.
+    """
+    n = len(data)
+    plen = n - HEADER_LEN - CRC_LEN
+    if (
+        plen < 1
+        or plen > _ACTUATOR_LEN
+        or data[1] != plen
+        or data[0] != MAGIC_V2
+        or data[2] != 0
+        or data[7] != HIL_ACTUATOR_CONTROLS_ID
+        or data[8] != 0
+        or data[9] != 0
+    ):
+        return None
+    if mcrf4xx(_ACTUATOR_EXTRA, mcrf4xx(data[1 : n - 2])) != data[n - 2] | (data[n - 1] << 8):
+        return None
+    if plen >= _ACTUATOR_HEAD.size:
+        time_us, flags, c0, c1, c2, c3 = _ACTUATOR_HEAD.unpack_from(data, HEADER_LEN)
+    else:  # a disarmed autopilot's zero controls are trimmed away
+        head = bytes(data[HEADER_LEN : HEADER_LEN + plen]).ljust(_ACTUATOR_HEAD.size, b"\0")
+        time_us, flags, c0, c1, c2, c3 = _ACTUATOR_HEAD.unpack(head)
+    mode = data[HEADER_LEN + _ACTUATOR_LEN - 1] if plen == _ACTUATOR_LEN else 0
+    return time_us, flags, c0, c1, c2, c3, mode
+
+
 def decode_actuator_payload(payload: bytes | memoryview) -> tuple[int, tuple[float, ...], int, int]:
     """HIL_ACTUATOR_CONTROLS payload (possibly trimmed) -> (time_usec, controls[16], mode, flags),
     zero-padded as pymavlink pads a trimmed payload."""

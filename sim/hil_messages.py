@@ -25,18 +25,27 @@ protocol ignores the ids; a distinct component id keeps sim traffic recognisable
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass, field
 
+import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sim.geo import LocalTangentFrame
 from sim.hil_codec import (
+    HEADER_LEN,
     HIL_ACTUATOR_CONTROLS_ID,
+    clean_actuator_frame,
     decode_actuator_payload,
+    finish_frame,
+    frame_plan,
     lean_frame,
     split_frames,
+    write_frame,
 )
+from sim.physics import layout as L
 from sim.physics.state import VehicleState
+from sim.physics.view import VehicleView
 from sim.sensors import G0_M_S2, GpsReading, SensorReadings
 
 DEFAULT_SYSID = 1
@@ -54,6 +63,7 @@ FIELDS_BARO = FIELD_ABS_PRESSURE | FIELD_PRESSURE_ALT | FIELD_TEMPERATURE
 LOCKSTEP_FLAG = 1  # HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
 _RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
 _ZEROS4 = (0, 0, 0, 0)
+_ESC_MSG = mavlink2.MAVLink_esc_telemetry_1_to_4_message
 
 #: DEBUG_FLOAT_ARRAY carrying the full ground truth: its name and array_id.
 TRUTH_NAME = "TRUTH"
@@ -87,6 +97,30 @@ TRUTH_FIELDS: tuple[str, ...] = tuple(
 )
 assert len(TRUTH_FIELDS) == 41 <= TRUTH_DATA_LEN
 _TRUTH_PAD = [0.0] * (TRUTH_DATA_LEN - len(TRUTH_FIELDS))
+#: Where each TRUTH group sits in a `VehicleView`'s vector (sim.physics.layout), for reading
+#: the truth of the lockstep fast path with one fancy index instead of 15 attribute reads.
+_VIEW_OFFSETS = {
+    "pos_ned_m": L.V_POS,
+    "vel_ned_m_s": L.V_VEL,
+    "q_wxyz": L.V_QUAT,
+    "omega_frd_rad_s": L.V_OMEGA,
+    "accel_ned_m_s2": L.V_ACCEL_NED,
+    "motor_omega_rad_s": L.V_MOTOR_W,
+    "motor_current_a": L.V_MOTOR_I,
+    "rotor_thrust_n": L.V_THRUST,
+    "force_frd_n": L.V_FORCE_FRD,
+    "moment_frd_nm": L.V_MOMENT_FRD,
+    "battery_voltage_v": L.V_BATT_V,
+    "battery_current_a": L.V_BATT_I,
+    "battery_soc": L.V_BATT_SOC,
+    "wind_ned_m_s": L.V_WIND_NED,
+}
+_TRUTH_VIEW_INDEX = np.array(
+    [_VIEW_OFFSETS[name] + i for name, size in TRUTH_GROUPS[:-1] for i in range(size)]
+)  # every field but on_ground, a bool on the view
+assert TRUTH_GROUPS[-1] == ("on_ground", 1)
+_TRUTH_HEAD = struct.Struct("<QH10s")  # DEBUG_FLOAT_ARRAY wire order: time_usec, array_id, name
+_TRUTH_ZERO_TAIL = bytes(4 * len(_TRUTH_PAD))
 _TRUTH_NAME_BYTES = TRUTH_NAME.encode("ascii")
 UINT16_UNKNOWN = 65535
 MOTOR_COUNT = 4
@@ -105,9 +139,11 @@ def fields_updated(readings: SensorReadings) -> int:
 
 
 def _clip_int(value: float, lo: int, hi: int) -> int:
-    if value != value or value in (math.inf, -math.inf):
+    """Round half to even and clip to lo..hi; NaN and infinities -> 0."""
+    try:
+        v = round(value)
+    except (ValueError, OverflowError):  # NaN, +-inf
         return 0
-    v = round(value)
     return lo if v < lo else hi if v > hi else v
 
 
@@ -118,7 +154,12 @@ def _u16_cm(value_m: float) -> int:
 
 
 class HilEncoder:
-    """Packs the sim's outgoing HIL messages. Holds one pymavlink encoder (sequence numbers)."""
+    """Packs the sim's outgoing HIL messages. Holds one pymavlink encoder (sequence numbers).
+
+    Each message has a `*_fields` method (the constructor-order field values, wire units), a
+    bytes method (one frame) and, for the lockstep step, `write(cls, fields, buf, view, off)`
+    which packs the frame straight into the caller's step buffer.
+    """
 
     def __init__(
         self, sysid: int = DEFAULT_SYSID, compid: int = DEFAULT_COMPID, *, lean: bool = True
@@ -129,6 +170,11 @@ class HilEncoder:
         #: Pack the per-step and 100 Hz messages with `sim.hil_codec` (same bytes as pymavlink);
         #: False packs everything with pymavlink (the reference, for tests and the benchmark).
         self.lean = lean
+        self._sensor_plan = frame_plan(mavlink2.MAVLink_hil_sensor_message)
+        self._truth_plan = frame_plan(mavlink2.MAVLink_debug_float_array_message)
+        self._truth_f32 = np.zeros(len(TRUTH_FIELDS), dtype="<f4")
+        self._esc_plan = frame_plan(_ESC_MSG)
+        assert self._esc_plan.parts == ((1, 4), (2, 4), (3, 4), (4, 4), (5, 4), (0, 4))
 
     def _lean_pack(self, cls, fields: tuple) -> bytes | None:
         """`cls(*fields).pack()` bytes via `sim.hil_codec` when lean (None: use pymavlink)."""
@@ -138,6 +184,87 @@ class HilEncoder:
         frame = lean_frame(cls, fields, mav.seq, mav.srcSystem, mav.srcComponent)
         mav.seq = (mav.seq + 1) & 0xFF
         return frame
+
+    def _frame(self, cls, fields: tuple) -> bytes:
+        return self._lean_pack(cls, fields) or self.pack(cls(*fields))
+
+    def write(self, cls, fields: tuple, buf: bytearray, view: memoryview, offset: int) -> int:
+        """Write `cls(*fields)` as the next frame into `buf` at `offset`; returns its end.
+
+        `view` is `memoryview(buf)`. Lean: packed in place (`sim.hil_codec.write_frame`);
+        otherwise (reference encoder, or signing) pymavlink's bytes are copied in.
+        """
+        mav = self._mav
+        if self.lean and not mav.signing.sign_outgoing:
+            plan = frame_plan(cls)
+            seq = mav.seq
+            mav.seq = (seq + 1) & 0xFF
+            return write_frame(
+                plan, buf, view, offset, seq, mav.srcSystem, mav.srcComponent,
+                plan.wire_values(fields),
+            )  # fmt: skip
+        frame = self.pack(cls(*fields))
+        end = offset + len(frame)
+        buf[offset:end] = frame
+        return end
+
+    def write_hil_sensor(
+        self, r: SensorReadings, buf: bytearray, view: memoryview, offset: int
+    ) -> int:
+        """`write` of this step's HIL_SENSOR (the every-step frame, packed without a tuple)."""
+        mav = self._mav
+        if not self.lean or mav.signing.sign_outgoing:
+            return self.write(
+                mavlink2.MAVLink_hil_sensor_message, self.hil_sensor_fields(r), buf, view, offset
+            )
+        ax, ay, az = r.imu.accel_frd_m_s2
+        gx, gy, gz = r.imu.gyro_frd_rad_s
+        mx, my, mz = r.mag.field_frd_gauss
+        baro = r.baro
+        bits = FIELDS_ACCEL | FIELDS_GYRO if r.imu_updated else 0
+        if r.mag_updated:
+            bits |= FIELDS_MAG
+        if r.baro_updated:
+            bits |= FIELDS_BARO
+        seq = mav.seq
+        mav.seq = (seq + 1) & 0xFF
+        return write_frame(
+            self._sensor_plan, buf, view, offset, seq, mav.srcSystem, mav.srcComponent,
+            (r.time_us, ax, ay, az, gx, gy, gz, mx, my, mz, baro.pressure_pa * 0.01, 0.0,
+             baro.pressure_alt_m, baro.temperature_c, bits, 0),
+        )  # fmt: skip
+
+    def write_truth(
+        self,
+        state: VehicleState | VehicleView,
+        time_us: int,
+        buf: bytearray,
+        view: memoryview,
+        offset: int,
+    ) -> int:
+        """`write` of DEBUG_FLOAT_ARRAY "TRUTH"; from a live `VehicleView` numpy gathers and
+        converts the 41 floats straight into the frame (float32, round to nearest, as struct's
+        'f'; a finite value beyond float32 becomes inf instead of raising)."""
+        mav = self._mav
+        if type(state) is not VehicleView or not self.lean or mav.signing.sign_outgoing:
+            return self.write(
+                mavlink2.MAVLink_debug_float_array_message, self.truth_fields(state, time_us),
+                buf, view, offset,
+            )  # fmt: skip
+        f32 = self._truth_f32
+        f32[:-1] = state.buf[_TRUTH_VIEW_INDEX]
+        f32[-1] = 1.0 if state.on_ground else 0.0
+        start = offset + HEADER_LEN
+        _TRUTH_HEAD.pack_into(buf, start, time_us, TRUTH_ARRAY_ID, _TRUTH_NAME_BYTES)
+        data = start + _TRUTH_HEAD.size
+        tail = data + f32.nbytes
+        buf[data:tail] = f32.tobytes()
+        buf[tail : tail + len(_TRUTH_ZERO_TAIL)] = _TRUTH_ZERO_TAIL
+        seq = mav.seq
+        mav.seq = (seq + 1) & 0xFF
+        return finish_frame(
+            self._truth_plan, buf, view, offset, seq, mav.srcSystem, mav.srcComponent
+        )
 
     def pack(self, msg: mavlink2.MAVLink_message) -> bytes:
         """Serialise any message with this link's ids and the next sequence number.
@@ -150,13 +277,14 @@ class HilEncoder:
         mav.seq = (mav.seq + 1) & 0xFF
         return frame
 
-    def hil_sensor(self, r: SensorReadings, sensor_id: int = 0) -> bytes:
-        """HIL_SENSOR with every field's latest value and the updated bits of this step."""
+    @staticmethod
+    def hil_sensor_fields(r: SensorReadings, sensor_id: int = 0) -> tuple:
+        """HIL_SENSOR fields: every sensor's latest value, the updated bits of this step."""
         ax, ay, az = r.imu.accel_frd_m_s2
         gx, gy, gz = r.imu.gyro_frd_rad_s
         mx, my, mz = r.mag.field_frd_gauss
         baro = r.baro
-        fields = (
+        return (
             r.time_us,
             ax,
             ay,
@@ -174,18 +302,23 @@ class HilEncoder:
             fields_updated(r),
             sensor_id,
         )
-        frame = self._lean_pack(mavlink2.MAVLink_hil_sensor_message, fields)
-        return frame or self.pack(mavlink2.MAVLink_hil_sensor_message(*fields))
 
-    def hil_gps(self, gps: GpsReading, time_us: int) -> bytes:
-        """HIL_GPS for one receiver solution (stamped with the time it is delivered)."""
+    def hil_sensor(self, r: SensorReadings, sensor_id: int = 0) -> bytes:
+        """HIL_SENSOR with every field's latest value and the updated bits of this step."""
+        return self._frame(
+            mavlink2.MAVLink_hil_sensor_message, self.hil_sensor_fields(r, sensor_id)
+        )
+
+    @staticmethod
+    def hil_gps_fields(gps: GpsReading, time_us: int) -> tuple:
+        """HIL_GPS fields for one receiver solution (stamped with the time it is delivered)."""
         vn, ve, vd = gps.vel_ned_m_s
         ground_m_s = math.hypot(vn, ve)
         if gps.fix_type >= 2 and ground_m_s > 0.2:
             cog_cdeg = _clip_int(math.degrees(math.atan2(ve, vn)) % 360.0 * 100.0, 0, 35999)
         else:
             cog_cdeg = UINT16_UNKNOWN
-        msg = mavlink2.MAVLink_hil_gps_message(
+        return (
             time_us,
             gps.fix_type,
             _clip_int(gps.lat_deg * 1e7, -900_000_000, 900_000_000),
@@ -202,12 +335,20 @@ class HilEncoder:
             0,
             0,  # yaw: not available
         )
-        return self.pack(msg)
 
-    def hil_state_quaternion(
-        self, state: VehicleState, time_us: int, frame: LocalTangentFrame
-    ) -> bytes:
-        """HIL_STATE_QUATERNION: ground truth attitude, rates, position, velocity, accel."""
+    def hil_gps(self, gps: GpsReading, time_us: int) -> bytes:
+        """HIL_GPS for one receiver solution (stamped with the time it is delivered).
+
+        Packed by pymavlink (10 Hz: not worth a lean path of its own here; `write` packs it
+        lean inside a lockstep step).
+        """
+        return self.pack(mavlink2.MAVLink_hil_gps_message(*self.hil_gps_fields(gps, time_us)))
+
+    @staticmethod
+    def hil_state_quaternion_fields(
+        state: VehicleState, time_us: int, frame: LocalTangentFrame
+    ) -> tuple:
+        """HIL_STATE_QUATERNION fields: ground truth attitude, rates, position, velocity, accel."""
         geo = frame.ned_to_geodetic(state.pos_ned_m)
         vn, ve, vd = state.vel_ned_m_s.tolist()
         wn, we, wd = state.wind_ned_m_s.tolist()
@@ -215,7 +356,7 @@ class HilEncoder:
         p, q, r = state.omega_frd_rad_s.tolist()
         k = 1000.0 / G0_M_S2  # m/s^2 -> milli-g
         sx, sy, sz = state.specific_force_frd_m_s2.tolist()
-        fields = (
+        return (
             time_us,
             state.q_wxyz.tolist(),
             p,
@@ -233,25 +374,42 @@ class HilEncoder:
             _clip_int(sy * k, -32767, 32767),
             _clip_int(sz * k, -32767, 32767),
         )
-        cls = mavlink2.MAVLink_hil_state_quaternion_message
-        return self._lean_pack(cls, fields) or self.pack(cls(*fields))
+
+    def hil_state_quaternion(
+        self, state: VehicleState, time_us: int, frame: LocalTangentFrame
+    ) -> bytes:
+        """HIL_STATE_QUATERNION: ground truth attitude, rates, position, velocity, accel."""
+        return self._frame(
+            mavlink2.MAVLink_hil_state_quaternion_message,
+            self.hil_state_quaternion_fields(state, time_us, frame),
+        )
+
+    @staticmethod
+    def truth_fields(state: VehicleState | VehicleView, time_us: int) -> tuple:
+        """DEBUG_FLOAT_ARRAY "TRUTH" fields: `TRUTH_FIELDS` of `state`, stamped with sim time."""
+        if type(state) is VehicleView:  # the lockstep fast path: one gather from its vector
+            data = state.buf[_TRUTH_VIEW_INDEX].tolist()
+            data.append(1.0 if state.on_ground else 0.0)
+        else:
+            data = []
+            for name, size in TRUTH_GROUPS:
+                value = getattr(state, name)
+                if size == 1:
+                    data.append(float(value))
+                else:
+                    data += value.tolist()
+        data += _TRUTH_PAD
+        return (time_us, _TRUTH_NAME_BYTES, TRUTH_ARRAY_ID, data)
 
     def truth_array(self, state: VehicleState, time_us: int) -> bytes:
         """DEBUG_FLOAT_ARRAY "TRUTH": the `TRUTH_FIELDS` of `state`, stamped with sim time."""
-        data: list[float] = []
-        for name, size in TRUTH_GROUPS:
-            value = getattr(state, name)
-            if size == 1:
-                data.append(float(value))
-            else:
-                data += value.tolist()
-        data += _TRUTH_PAD
-        fields = (time_us, _TRUTH_NAME_BYTES, TRUTH_ARRAY_ID, data)
-        cls = mavlink2.MAVLink_debug_float_array_message
-        return self._lean_pack(cls, fields) or self.pack(cls(*fields))
+        return self._frame(
+            mavlink2.MAVLink_debug_float_array_message, self.truth_fields(state, time_us)
+        )
 
-    def battery_status(self, state: VehicleState, consumed_mah: float, consumed_j: float) -> bytes:
-        """BATTERY_STATUS: pack voltage (split over cell entries above 65.534 V), current, %."""
+    @staticmethod
+    def battery_status_fields(state: VehicleState, consumed_mah: float, consumed_j: float) -> tuple:
+        """BATTERY_STATUS fields: voltage (split over cells above 65.534 V), current, %."""
         total_mv = max(0, round(state.battery_voltage_v * 1000.0))
         voltages = [UINT16_UNKNOWN] * 10
         i = 0
@@ -262,7 +420,7 @@ class HilEncoder:
             i += 1
         if i == 0:
             voltages[0] = 0
-        msg = mavlink2.MAVLink_battery_status_message(
+        return (
             0,  # id
             mavlink2.MAV_BATTERY_FUNCTION_ALL,
             mavlink2.MAV_BATTERY_TYPE_LIPO,
@@ -273,16 +431,52 @@ class HilEncoder:
             _clip_int(consumed_j / 100.0, -1, 2**31 - 1),  # hJ
             _clip_int(state.battery_soc * 100.0, 0, 100),
         )
-        return self.pack(msg)
 
-    def esc_telemetry(self, state: VehicleState) -> bytes:
-        """ESC_TELEMETRY_1_TO_4: rpm, voltage (cV), current (cA) of the four motors."""
+    def battery_status(self, state: VehicleState, consumed_mah: float, consumed_j: float) -> bytes:
+        """BATTERY_STATUS: pack voltage (split over cell entries above 65.534 V), current, %.
+
+        Packed by pymavlink (10 Hz); `write` packs it lean inside a lockstep step.
+        """
+        fields = self.battery_status_fields(state, consumed_mah, consumed_j)
+        return self.pack(mavlink2.MAVLink_battery_status_message(*fields))
+
+    def write_esc_telemetry(
+        self, state: VehicleState, buf: bytearray, view: memoryview, offset: int
+    ) -> int:
+        """`write` of ESC_TELEMETRY_1_TO_4 with its payload values laid out directly."""
+        mav = self._mav
+        if not self.lean or mav.signing.sign_outgoing:
+            return self.write(_ESC_MSG, self.esc_telemetry_fields(state), buf, view, offset)
+        k = _RAD_S_TO_RPM
+        w0, w1, w2, w3 = state.motor_omega_rad_s.tolist()
+        a0, a1, a2, a3 = state.motor_current_a.tolist()
+        cv = _clip_int(state.battery_voltage_v * 100.0, 0, 65535)
+        seq = mav.seq
+        mav.seq = (seq + 1) & 0xFF
+        return write_frame(
+            self._esc_plan, buf, view, offset, seq, mav.srcSystem, mav.srcComponent,
+            (cv, cv, cv, cv,  # wire order: voltage, current, totalcurrent, rpm, count, temperature
+             _clip_int(a0 * 100.0, 0, 65535), _clip_int(a1 * 100.0, 0, 65535),
+             _clip_int(a2 * 100.0, 0, 65535), _clip_int(a3 * 100.0, 0, 65535),
+             0, 0, 0, 0,
+             _clip_int(w0 * k, 0, 65535), _clip_int(w1 * k, 0, 65535),
+             _clip_int(w2 * k, 0, 65535), _clip_int(w3 * k, 0, 65535),
+             0, 0, 0, 0, 0, 0, 0, 0),
+        )  # fmt: skip
+
+    @staticmethod
+    def esc_telemetry_fields(state: VehicleState) -> tuple:
+        """ESC_TELEMETRY_1_TO_4 fields: rpm, voltage (cV), current (cA) of the four motors."""
         rpm = [_clip_int(w * _RAD_S_TO_RPM, 0, 65535) for w in state.motor_omega_rad_s.tolist()]
         volts_cv = _clip_int(state.battery_voltage_v * 100.0, 0, 65535)
         current_ca = [_clip_int(a * 100.0, 0, 65535) for a in state.motor_current_a.tolist()]
-        fields = (_ZEROS4, [volts_cv] * 4, current_ca, _ZEROS4, rpm, _ZEROS4)
-        cls = mavlink2.MAVLink_esc_telemetry_1_to_4_message
-        return self._lean_pack(cls, fields) or self.pack(cls(*fields))
+        return (_ZEROS4, [volts_cv] * 4, current_ca, _ZEROS4, rpm, _ZEROS4)
+
+    def esc_telemetry(self, state: VehicleState) -> bytes:
+        """ESC_TELEMETRY_1_TO_4: rpm, voltage (cV), current (cA) of the four motors."""
+        return self._frame(
+            mavlink2.MAVLink_esc_telemetry_1_to_4_message, self.esc_telemetry_fields(state)
+        )
 
     def param_value(self, name: str, value: float, count: int, index: int) -> bytes:
         """PARAM_VALUE (REAL32) for one SIM_* parameter."""
@@ -346,16 +540,18 @@ class InputCounters:
     actuator: int = 0
     ignored: int = 0
     dropped: dict[str, int] = field(default_factory=dict)
+    drops: int = 0  # every drop of every kind (the sum of `dropped`, kept for the hot path)
 
     def drop(self, reason: str) -> bool:
         """Count one drop; True the first time this reason is seen (warn once)."""
         n = self.dropped.get(reason, 0)
         self.dropped[reason] = n + 1
+        self.drops += 1
         return n == 0
 
     def total_dropped(self) -> int:
         """Every drop of every kind."""
-        return sum(self.dropped.values())
+        return self.drops
 
 
 def _name(raw: str | bytes) -> str:
@@ -393,6 +589,26 @@ class HilDecoder:
     def _drop(self, reason: str, detail: str) -> None:
         if self.counters.drop(reason) and self._warn is not None:
             self._warn(reason, detail)
+
+    def clean_actuator(self, data: bytes | bytearray | memoryview) -> tuple | None:
+        """The lockstep answer's fast path: `data` decoded if it is exactly one clean frame.
+
+        Returns (time_us, motor_cmd_norm, flags, mode) and counts the frame, when `data` is one
+        whole unsigned HIL_ACTUATOR_CONTROLS with a good CRC (`sim.hil_codec.
+        clean_actuator_frame`), its four motor commands are in 0..1 and the parser holds no
+        partial frame; None otherwise, with nothing consumed or counted: give `data` to `feed`,
+        which decides (and counts drops and warns) the general way. Same values as `feed`.
+        """
+        frame = clean_actuator_frame(data)
+        if frame is None or self._mav.buf_len() > 0:
+            return None
+        time_us, flags, c0, c1, c2, c3, mode = frame
+        if not (0.0 <= c0 <= 1.0 and 0.0 <= c1 <= 1.0 and 0.0 <= c2 <= 1.0 and 0.0 <= c3 <= 1.0):
+            return None  # NaN or out of range: `feed` zeroes or clamps it and counts the drop
+        counters = self.counters
+        counters.frames += 1
+        counters.actuator += 1
+        return time_us, (c0, c1, c2, c3), flags, mode
 
     def feed(self, data: bytes) -> list[HilEvent]:
         """Parse `data` (any chunking); return the events it completes.

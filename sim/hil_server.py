@@ -1,9 +1,14 @@
-"""HIL lockstep server: PX4's `simulator_mavlink` protocol over TCP (default 127.0.0.1:4560).
+"""HIL lockstep server: PX4's `simulator_mavlink` protocol over TCP (default 127.0.0.1:4560),
+and optionally a Unix-domain stream socket as well (`sim serve --unix PATH`).
 
 Two layers:
 - `HilSession` — the protocol, sans-I/O: bytes in (`receive`), bytes out (`step`), and the
-  lockstep rule `ready()`. Unit-testable without sockets or clocks.
-- `HilServer` — the TCP edge: accepts one autopilot at a time, pumps bytes, paces with an
+  lockstep rule `ready()`. Unit-testable without sockets or clocks. Its hot path packs every
+  frame of a step into one preallocated buffer (`step_frames`) and decodes the clean lockstep
+  answer without pymavlink objects (`HilDecoder.clean_actuator`); anything else goes the
+  general pymavlink way.
+- `HilServer` — the socket edge: accepts one autopilot at a time on either socket, pumps bytes
+  (per step: one poll, one recv_into a preallocated buffer, one sendall), paces with an
   injected `PacedClock`, handles reconnects and signals.
 
 Protocol, per step (one step = one HIL_SENSOR period, 2500 µs at the default 400 Hz):
@@ -36,15 +41,23 @@ always runs forward. A second client while one is connected is refused (accepted
 from __future__ import annotations
 
 import contextlib
+import errno
+import os
 import select
 import signal
 import socket
+import stat
+import struct
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from sim.hil_codec import frame_plan
 from sim.hil_messages import (
+    LOCKSTEP_FLAG,
     ActuatorCommand,
     HilDecoder,
     HilEncoder,
@@ -53,7 +66,6 @@ from sim.hil_messages import (
     ParamSet,
 )
 from sim.pacing import PacedClock
-from sim.sensors import SampleSchedule
 from sim.sim_params import SimParamError
 from sim.world import SimWorld
 
@@ -62,6 +74,35 @@ DEFAULT_PORT = 4560
 BAD_PARAM = "bad_param"
 
 Warn = Callable[[str, str], None]
+
+_GPS = mavlink2.MAVLink_hil_gps_message
+_STATE_QUATERNION = mavlink2.MAVLink_hil_state_quaternion_message
+_FLOAT_ARRAY = mavlink2.MAVLink_debug_float_array_message
+_BATTERY = mavlink2.MAVLink_battery_status_message
+_ESC = mavlink2.MAVLink_esc_telemetry_1_to_4_message
+_SENSOR = mavlink2.MAVLink_hil_sensor_message
+_ARMED_FLAG = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
+#: Room for every frame one step may send, signed (13 more bytes each) and unsigned.
+_STEP_BUFFER_BYTES = 2 * sum(
+    frame_plan(cls).max_frame_len + 13
+    for cls in (_GPS, _STATE_QUATERNION, _FLOAT_ARRAY, _BATTERY, _ESC, _SENSOR)
+)
+
+
+_RECV_BUFFER_BYTES = 1 << 16
+_SEND_TIMEOUT = struct.pack("ll", 5, 0)  # struct timeval: SO_SNDTIMEO of a served client, 5 s
+
+
+def _period_us(rate_hz: float) -> int:
+    """Schedule period of a message rate, integer µs (as sim.sensors.SampleSchedule)."""
+    return max(1, round(1e6 / rate_hz))
+
+
+def _next_due(next_us: int, period_us: int, time_us: int) -> int:
+    """The next due time after a message went at `time_us` (due at `next_us`): one period on,
+    or, when slots were skipped, one period from now rather than a burst."""
+    next_us += period_us
+    return next_us if next_us > time_us else time_us + period_us
 
 
 def stderr_warn(reason: str, detail: str) -> None:
@@ -100,10 +141,17 @@ class HilSession:
         self._warn = warn
         self.decoder = HilDecoder(warn=warn)
         rates = rates or StreamRates()
-        self._truth = SampleSchedule(rates.truth_hz)
-        self._battery = SampleSchedule(rates.battery_hz)
-        self._esc = SampleSchedule(rates.esc_hz)
+        # Schedules as next-due sim times (integer µs), with sim.sensors.SampleSchedule's rule.
+        self._truth_period_us = _period_us(rates.truth_hz)
+        self._battery_period_us = _period_us(rates.battery_hz)
+        self._esc_period_us = _period_us(rates.esc_hz)
+        self._truth_next_us = self._battery_next_us = self._esc_next_us = 0
         self.on_speed = on_speed
+        # One preallocated buffer per step: every frame is packed into it in place and the
+        # server sends it with one sendall (`step_frames` returns a view of it).
+        self._out = bytearray(_STEP_BUFFER_BYTES)
+        self._out_view = memoryview(self._out)
+        self._sensor_start = self._sensor_end = 0
         self.motor_cmd_norm: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self.lockstep = False
         self.awaiting_answer = False
@@ -111,7 +159,6 @@ class HilSession:
         self.last_sensor_us = -1
         self.steps_sent = 0
         self.armed = False
-        self.last_sensor_frame = b""
         self.resends = 0
         self._drops_at_step = 0
 
@@ -151,6 +198,14 @@ class HilSession:
 
         RuntimeError while the world is held at SIM_STOP_AT (check `ready()` first).
         """
+        return bytes(self.step_frames())
+
+    def step_frames(self) -> memoryview:
+        """`step()` without the copy: a view of the step buffer, valid until the next step.
+
+        The server's hot path: every frame is packed in place into one preallocated buffer
+        (`HilEncoder.write`), sent with one sendall.
+        """
         world = self.world
         if world.held:
             raise RuntimeError(
@@ -160,23 +215,35 @@ class HilSession:
         state, readings = world.step(self.motor_cmd_norm)
         t_us = world.time_us
         enc = self.encoder
-        out = []
+        buf = self._out
+        view = self._out_view
+        off = 0
         if readings.gps_updated and readings.gps is not None:
-            out.append(enc.hil_gps(readings.gps, t_us))
-        if self._truth.due(t_us):
-            out.append(enc.hil_state_quaternion(state, t_us, world.sensors.frame))
-            out.append(enc.truth_array(state, t_us))
-        if self._battery.due(t_us):
-            out.append(enc.battery_status(state, world.consumed_mah, world.consumed_j))
-        if self._esc.due(t_us):
-            out.append(enc.esc_telemetry(state))
-        self.last_sensor_frame = enc.hil_sensor(readings)
-        out.append(self.last_sensor_frame)
+            off = enc.write(_GPS, enc.hil_gps_fields(readings.gps, t_us), buf, view, off)
+        if t_us >= self._truth_next_us:
+            self._truth_next_us = _next_due(self._truth_next_us, self._truth_period_us, t_us)
+            fields = enc.hil_state_quaternion_fields(state, t_us, world.sensors.frame)
+            off = enc.write(_STATE_QUATERNION, fields, buf, view, off)
+            off = enc.write_truth(state, t_us, buf, view, off)
+        if t_us >= self._battery_next_us:
+            self._battery_next_us = _next_due(self._battery_next_us, self._battery_period_us, t_us)
+            fields = enc.battery_status_fields(state, world.consumed_mah, world.consumed_j)
+            off = enc.write(_BATTERY, fields, buf, view, off)
+        if t_us >= self._esc_next_us:
+            self._esc_next_us = _next_due(self._esc_next_us, self._esc_period_us, t_us)
+            off = enc.write_esc_telemetry(state, buf, view, off)
+        self._sensor_start = off
+        off = self._sensor_end = enc.write_hil_sensor(readings, buf, view, off)
         self.last_sensor_us = t_us
-        self._drops_at_step = self.counters.total_dropped()
+        self._drops_at_step = self.decoder.counters.drops
         self.awaiting_answer = True
         self.steps_sent += 1
-        return b"".join(out)
+        return view[:off]
+
+    @property
+    def last_sensor_frame(self) -> bytes:
+        """The HIL_SENSOR frame of the latest step (b"" before the first)."""
+        return bytes(self._out[self._sensor_start : self._sensor_end])
 
     def answer_may_be_lost(self) -> bool:
         """True while waiting for an answer and corrupt input may have swallowed it.
@@ -199,8 +266,25 @@ class HilSession:
         self._drops_at_step = self.counters.total_dropped()
         return self.last_sensor_frame
 
-    def receive(self, data: bytes) -> bytes:
-        """Consume bytes from the autopilot; returns bytes to send back (parameter replies)."""
+    def receive(self, data: bytes | bytearray | memoryview) -> bytes:
+        """Consume bytes from the autopilot; returns bytes to send back (parameter replies).
+
+        Fast path: one clean HIL_ACTUATOR_CONTROLS (the lockstep answer, what almost every read
+        holds) is decoded without a parser or event objects; anything else goes through
+        `HilDecoder.feed`. `data` may be a view of the server's receive buffer.
+        """
+        answer = self.decoder.clean_actuator(data)
+        if answer is not None:
+            time_us, self.motor_cmd_norm, flags, mode = answer
+            self.handshake = False
+            self.armed = bool(mode & _ARMED_FLAG)
+            if flags & LOCKSTEP_FLAG:
+                self.lockstep = True
+            if self.awaiting_answer and (time_us >= self.last_sensor_us or time_us == 0):
+                self.awaiting_answer = False
+            return b""
+        if type(data) is not bytes:
+            data = bytes(data)
         replies: list[bytes] = []
         for event in self.decoder.feed(data):
             if isinstance(event, ActuatorCommand):
@@ -263,9 +347,15 @@ class _Shutdown(Exception):
 
 
 class HilServer:
-    """TCP listener that serves one autopilot at a time, forever (until `stop()` or a signal).
+    """HIL listener (TCP, and a Unix stream socket if asked) that serves one autopilot at a time,
+    forever (until `stop()` or a signal).
 
     `speed`: real-time factor, None = max. `clock` is injected (tests can pass their own).
+    `unix_path`: also listen on a Unix-domain stream socket at this path (a private link to an
+    autopilot on the same machine, cheaper than loopback TCP); the first autopilot to connect on
+    either is served, with the same byte stream, lockstep and reconnect rules. The path is
+    unlinked at `close()`; a path that exists and is not a socket is refused (ValueError), as
+    is a socket another live server listens on (OSError EADDRINUSE).
     """
 
     def __init__(
@@ -274,6 +364,7 @@ class HilServer:
         *,
         bind: str = DEFAULT_BIND,
         port: int = DEFAULT_PORT,
+        unix_path: str | None = None,
         speed: float | None = 1.0,
         clock: PacedClock | None = None,
         reset_on_connect: bool = False,
@@ -293,9 +384,26 @@ class HilServer:
         self._stop = False
         self.connections = 0
         self.refused = 0
-        self._listener = socket.create_server((bind, port), reuse_port=False, backlog=4)
+        self.unix_path: str | None = None
+        self._unix_listener: socket.socket | None = None
+        self._unix_inode: tuple[int, int, int] | None = None
+        if unix_path is not None:
+            self._unix_listener = _unix_listener(unix_path)  # first: a bad path fails early
+            self.unix_path = unix_path
+            st = os.stat(unix_path)
+            self._unix_inode = _file_identity(st)  # unlink only our own socket file
+        try:
+            self._listener = socket.create_server((bind, port), reuse_port=False, backlog=4)
+        except OSError:
+            self._close_unix()
+            raise
         self._listener.setblocking(False)
         self.address = self._listener.getsockname()[:2]
+        self._listeners = [self._listener]
+        if self._unix_listener is not None:
+            self._listeners.append(self._unix_listener)
+        self._rbuf = bytearray(_RECV_BUFFER_BYTES)  # every read lands here (recv_into)
+        self._rview = memoryview(self._rbuf)
         session.on_speed = self._speed_param
 
     def _effective_speed(self) -> float | None:
@@ -311,9 +419,11 @@ class HilServer:
         print(f"sim: {text}", file=self._log, flush=True)
 
     def announce(self) -> None:
-        """Print the one line launchers and tests parse."""
+        """Print the lines launchers and tests parse (tcp first; unix next, if listening)."""
         host, port = self.address
         print(f"sim: listening on tcp:{host}:{port}", file=self._out, flush=True)
+        if self.unix_path is not None:
+            print(f"sim: listening on unix:{self.unix_path}", file=self._out, flush=True)
 
     def stop(self) -> None:
         """Ask the serve loop to return (safe from signal handlers and other threads)."""
@@ -345,10 +455,23 @@ class HilServer:
         finally:
             self.close()
 
+    def _close_unix(self) -> None:
+        if self._unix_listener is None:
+            return
+        with contextlib.suppress(OSError):
+            self._unix_listener.close()
+        self._unix_listener = None
+        if self.unix_path is not None:
+            with contextlib.suppress(OSError):
+                st = os.lstat(self.unix_path)
+                if stat.S_ISSOCK(st.st_mode) and _file_identity(st) == self._unix_inode:
+                    os.unlink(self.unix_path)
+
     def close(self) -> None:
-        """Close the listener and print the input counters."""
+        """Close the listeners (unlinking the Unix socket) and print the input counters."""
         with contextlib.suppress(OSError):
             self._listener.close()
+        self._close_unix()
         c = self.session.counters
         dropped = " ".join(f"{k}={v}" for k, v in sorted(c.dropped.items())) or "none"
         self._say(
@@ -356,15 +479,20 @@ class HilServer:
             f"frames={c.frames} actuator={c.actuator} dropped: {dropped}"
         )
 
-    def _accept(self, timeout_s: float) -> socket.socket | None:
-        readable, _, _ = select.select([self._listener], [], [], timeout_s)
-        if not readable:
-            return None
+    def _accept_on(self, listener: socket.socket) -> socket.socket | None:
         try:
-            conn, _peer = self._listener.accept()
+            conn, _peer = listener.accept()
         except (BlockingIOError, InterruptedError):
             return None
         return conn
+
+    def _accept(self, timeout_s: float) -> socket.socket | None:
+        readable, _, _ = select.select(self._listeners, [], [], timeout_s)
+        for listener in readable:
+            conn = self._accept_on(listener)
+            if conn is not None:
+                return conn
+        return None
 
     def _current_gone(self, conn: socket.socket) -> bool:
         """Drain what the current client sent; True if it has closed its end."""
@@ -379,11 +507,10 @@ class HilServer:
             if reply:
                 conn.sendall(reply)
 
-    def _take_or_refuse(self, conn: socket.socket) -> socket.socket | None:
+    def _take_or_refuse(self, conn: socket.socket, listener: socket.socket) -> socket.socket | None:
         """A second client knocks: it replaces the current one only if that one has left."""
-        try:
-            extra, peer = self._listener.accept()
-        except (BlockingIOError, InterruptedError):
+        extra = self._accept_on(listener)
+        if extra is None:
             return None
         try:
             gone = self._current_gone(conn)
@@ -392,8 +519,9 @@ class HilServer:
         if gone:
             return extra
         self.refused += 1
-        self._say(f"refused a second client from {peer[0]}:{peer[1]} (one autopilot at a time)")
+        self._say(f"refused a second client from {_peer_text(extra)} (one autopilot at a time)")
         extra.close()
+        return None
 
     def _hold_changed(self, held: bool) -> bool:
         """Say so when the world starts or stops holding at SIM_STOP_AT; re-anchor pacing."""
@@ -407,88 +535,123 @@ class HilServer:
             self.clock.reanchor(self.session.world.time_us)
         return held
 
-    def _serve(self, conn: socket.socket) -> socket.socket | None:
-        """Serve one client until it leaves; returns a client that connected as it left."""
-        session = self.session
-        successor: socket.socket | None = None
-        self.connections += 1
-        with contextlib.suppress(OSError):
-            peer = conn.getpeername()
-            self._say(f"autopilot connected from {peer[0]}:{peer[1]}")
-        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    def _configure(self, conn: socket.socket) -> None:
+        """Socket options of a served client: no Nagle on TCP, 1 MiB buffers, blocking I/O
+        with a 5 s kernel send timeout (a client that stops reading for 5 s is dropped)."""
+        if conn.family != socket.AF_UNIX:
+            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         for opt in (socket.SO_RCVBUF, socket.SO_SNDBUF):
             conn.setsockopt(socket.SOL_SOCKET, opt, 1 << 20)
-        conn.settimeout(5.0)  # a client that stops reading for 5 s is dropped
+        # Blocking, without Python's socket timeout: with one, every send and recv polls first
+        # (two more system calls per step). Reads happen only after poll() said readable.
+        conn.setblocking(True)
+        conn.setsockopt(socket.SOL_SOCKET, socket.SO_SNDTIMEO, _SEND_TIMEOUT)
+
+    def _serve(self, conn: socket.socket) -> socket.socket | None:
+        """Serve one client until it leaves; returns a client that connected as it left.
+
+        Per lockstep step the loop makes three system calls: poll (the answer, or a second
+        client, or a timeout), one recv_into the preallocated buffer, one sendall of the
+        step's frames (paced: a sleep until the step is due comes first, see below).
+        Everything that is not the step (handshake, lost answers, SIM_STOP_AT) is looked at
+        only while the session is not ready.
+        """
+        session = self.session
+        world = session.world
+        clock = self.clock
+        successor: socket.socket | None = None
+        self.connections += 1
+        self._say(f"autopilot connected from {_peer_text(conn)}")
+        self._configure(conn)
         session.connect()
         if self.reset_on_connect and self.connections > 1:
-            session.world.reset_vehicle()
-        self.clock.set_speed(self._effective_speed(), session.world.time_us)
+            world.reset_vehicle()
+        clock.set_speed(self._effective_speed(), world.time_us)
         was_lockstep = False
         was_held = False  # a world already held when a client connects is announced
         # One registered poll object for the step loop (no select list built per step).
         poller = select.poll()
-        conn_fd, listener_fd = conn.fileno(), self._listener.fileno()
+        conn_fd = conn.fileno()
         poller.register(conn_fd, select.POLLIN)
-        poller.register(listener_fd, select.POLLIN)
+        by_fd = {}
+        for listener in self._listeners:
+            poller.register(listener.fileno(), select.POLLIN)
+            by_fd[listener.fileno()] = listener
+        poll = poller.poll
+        recv_into = conn.recv_into
+        sendall = conn.sendall
+        rbuf, rview = self._rbuf, self._rview
         wall = time.monotonic
         corrupt_since_s: float | None = None
         handshake_until_s = wall() + self.handshake_s
         try:
             while not self._stop:
-                timeout_s = 0.2
-                if session.handshake and session.awaiting_answer:
-                    remaining_s = handshake_until_s - wall()
-                    if remaining_s <= 0.0:
-                        session.end_handshake()
-                        self._say(
-                            "no answer to the first HIL_SENSOR; streaming in real time "
-                            "until an HIL_ACTUATOR_CONTROLS arrives"
-                        )
-                        self.clock.reanchor(session.world.time_us)
-                    else:
-                        timeout_s = min(timeout_s, remaining_s)
-                if session.answer_may_be_lost():
-                    now_s = wall()
-                    if corrupt_since_s is None:
-                        corrupt_since_s = now_s
-                    if now_s - corrupt_since_s >= self.lockstep_resend_s:
-                        conn.sendall(session.resend_sensor())
-                        self._say(
-                            f"lockstep answer lost to corrupt input; resent HIL_SENSOR "
-                            f"t={session.last_sensor_us} (resend #{session.resends})"
-                        )
-                        corrupt_since_s = None
-                    else:
-                        timeout_s = min(timeout_s, self.lockstep_resend_s)
-                else:
-                    corrupt_since_s = None
-                if session.world.held != was_held:
-                    was_held = self._hold_changed(session.world.held)
+                timeout_ms = 200.0
                 if session.ready():
+                    corrupt_since_s = None
+                    if was_held:
+                        was_held = self._hold_changed(False)
                     if session.lockstep != was_lockstep:
                         was_lockstep = session.lockstep
-                        self.clock.set_speed(self._effective_speed(), session.world.time_us)
-                    delay_s = self.clock.delay_s(session.world.time_us + session.world.step_us)
+                        clock.set_speed(self._effective_speed(), world.time_us)
+                    delay_s = clock.delay_s(world.time_us + world.step_us)
                     if delay_s <= 0.0:
-                        conn.sendall(session.step())
-                        timeout_s = 0.2 if session.lockstep else 0.0
+                        sendall(session.step_frames())
+                        if not session.lockstep:
+                            timeout_ms = 0.0
                     else:
-                        timeout_s = min(delay_s, 0.2)
-                events = poller.poll(timeout_s * 1000.0)
-                if not events:
-                    continue
-                ready_fds = [fd for fd, _ in events]
-                if conn_fd in ready_fds:
-                    data = conn.recv(65536)
-                    if not data:
-                        break
-                    reply = session.receive(data)
-                    if reply:
-                        conn.sendall(reply)
-                if listener_fd in ready_fds:
-                    successor = self._take_or_refuse(conn)
-                    if successor is not None:
-                        break
+                        timeout_ms = min(delay_s, 0.2) * 1000.0
+                else:
+                    if session.lockstep and session.awaiting_answer and not world.held:
+                        # Paced lockstep: sleep until the next step is due before looking for
+                        # the answer, so the process wakes once per step (answer and deadline
+                        # together), not twice: each wake-up from idle costs a cold cache.
+                        pace_s = clock.delay_s(world.time_us + world.step_us)
+                        if pace_s > 0.0:
+                            time.sleep(min(pace_s, 0.2))
+                    if session.handshake and session.awaiting_answer:
+                        remaining_s = handshake_until_s - wall()
+                        if remaining_s <= 0.0:
+                            session.end_handshake()
+                            self._say(
+                                "no answer to the first HIL_SENSOR; streaming in real time "
+                                "until an HIL_ACTUATOR_CONTROLS arrives"
+                            )
+                            clock.reanchor(world.time_us)
+                            timeout_ms = 0.0
+                        else:
+                            timeout_ms = min(200.0, remaining_s * 1000.0)
+                    if session.answer_may_be_lost():
+                        now_s = wall()
+                        if corrupt_since_s is None:
+                            corrupt_since_s = now_s
+                        if now_s - corrupt_since_s >= self.lockstep_resend_s:
+                            sendall(session.resend_sensor())
+                            self._say(
+                                f"lockstep answer lost to corrupt input; resent HIL_SENSOR "
+                                f"t={session.last_sensor_us} (resend #{session.resends})"
+                            )
+                            corrupt_since_s = None
+                        else:
+                            timeout_ms = min(timeout_ms, self.lockstep_resend_s * 1000.0)
+                    else:
+                        corrupt_since_s = None
+                    if world.held != was_held:
+                        was_held = self._hold_changed(world.held)
+                        timeout_ms = 0.0
+                events = poll(timeout_ms)
+                for fd, _event in events:
+                    if fd == conn_fd:
+                        n = recv_into(rbuf)
+                        if not n:
+                            return None
+                        reply = session.receive(rview[:n])
+                        if reply:
+                            sendall(reply)
+                    else:
+                        successor = self._take_or_refuse(conn, by_fd[fd])
+                        if successor is not None:
+                            return successor
         except (ConnectionError, TimeoutError, OSError) as exc:
             if not isinstance(exc, ConnectionResetError | BrokenPipeError):
                 self._say(f"client connection error: {exc!r}")
@@ -496,7 +659,63 @@ class HilServer:
             with contextlib.suppress(OSError):
                 conn.close()
             self._say(
-                f"autopilot disconnected at t={session.world.time_us / 1e6:.3f} s "
+                f"autopilot disconnected at t={world.time_us / 1e6:.3f} s "
                 f"(world {'resets' if self.reset_on_connect else 'keeps its state'} on reconnect)"
             )
         return successor
+
+
+def _peer_text(conn: socket.socket) -> str:
+    """'127.0.0.1:50312' for TCP, 'unix:PATH' for a Unix socket client."""
+    try:
+        if conn.family == socket.AF_UNIX:
+            return f"unix:{conn.getsockname()}"
+        peer = conn.getpeername()
+    except OSError:
+        return "a client that already left"
+    return f"{peer[0]}:{peer[1]}"
+
+
+def _file_identity(st: os.stat_result) -> tuple[int, int, int]:
+    """Device, inode and change time: tells our socket file from a later one at the same path
+    (inode numbers are reused at once on tmpfs)."""
+    return st.st_dev, st.st_ino, st.st_ctime_ns
+
+
+def _unix_listener(path: str) -> socket.socket:
+    """A listening Unix stream socket at `path`.
+
+    A stale socket file (no server behind it: connecting is refused) is replaced; a path that
+    exists and is not a socket is refused with ValueError, a socket with a live server behind
+    it with OSError(EADDRINUSE), so a second sim never steals the first one's link.
+    """
+    if not hasattr(socket, "AF_UNIX"):
+        raise ValueError("Unix-domain sockets are not available on this platform")
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        mode = None
+    if mode is not None:
+        if not stat.S_ISSOCK(mode):
+            raise ValueError(f"{path} exists and is not a socket; refusing to replace it")
+        probe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        try:
+            probe.settimeout(1.0)
+            probe.connect(path)
+        except (ConnectionRefusedError, FileNotFoundError):
+            os.unlink(path)  # stale: left by a process that did not clean up
+        except OSError:
+            pass  # not connectable for another reason: bind() below says why
+        else:
+            raise OSError(errno.EADDRINUSE, f"another server listens on {path}")
+        finally:
+            probe.close()
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    try:
+        sock.bind(path)
+        sock.listen(4)
+    except OSError:
+        sock.close()
+        raise
+    sock.setblocking(False)
+    return sock

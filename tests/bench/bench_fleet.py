@@ -4,9 +4,12 @@ Each fleet is the real launcher (2N processes: sim + fcu per vehicle, recording 
 pymavlink client on the shared GCS UDP port, as QGroundControl would listen. Per vehicle the rate
 is sim seconds (its own `time_boot_ms`) per wall second over a fixed window after warm-up. Prints
 the table, the largest N with every vehicle (and every smaller fleet) at >= 0.95x real time,
-and the CPU cost per vehicle sim second, which unlike the rates does not depend on what else
-runs on the machine. Stops doubling once the mean vehicle is below half real time (or at MAX_N),
-with and without recording.
+and the CPU cost: core-seconds of every process the launcher started (sims, fcus, recorder
+workers) per vehicle sim-second, CPU and sim time read at the same two instants. Unlike the
+rates this does not need idle cores (it grows only a little when other work thrashes the caches),
+so "vehicles per core" = 1 / that cost is the figure to compare (issue 10 target >= 20, i.e.
+<= 0.05 core-s per vehicle sim-s). Stops doubling once the mean vehicle is below half real time
+(or at MAX_N), with and without recording.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from __future__ import annotations
 import os
 import signal
 import socket
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -35,16 +39,22 @@ REAL_TIME = 0.95
 GIVE_UP = 0.5  # stop doubling once the mean vehicle runs at less than half real time
 
 
-def _children(pid: int) -> list[int]:
-    out = []
+def _descendants(pid: int) -> list[int]:
+    """Every process below `pid`: sims, fcus and the fcus' recorder workers (Linux /proc)."""
+    parent_of = {}
     for entry in Path("/proc").iterdir():
         if entry.name.isdigit():
             try:
                 fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
             except OSError:
                 continue
-            if int(fields[1]) == pid:
-                out.append(int(entry.name))
+            parent_of[int(entry.name)] = int(fields[1])
+    out, todo = [], [pid]
+    while todo:
+        parent = todo.pop()
+        kids = [p for p, pp in parent_of.items() if pp == parent]
+        out += kids
+        todo += kids
     return out
 
 
@@ -61,7 +71,11 @@ def _cpu_s(pids: list[int]) -> float:
 
 
 def _fleet_rates(n: int, workdir: Path, record: bool) -> tuple[dict[int, float], float]:
-    """Sim/wall rate per sysid for a fleet of `n` at --speed 1, and CPU s per vehicle sim s."""
+    """Sim/wall rate per sysid for a fleet of `n` at --speed 1, and CPU s per vehicle sim s.
+
+    CPU (all the launcher's descendants) and every vehicle's latest sim time are read at the
+    same two instants, WINDOW_S apart after WARMUP_S: cost = CPU used / sim seconds flown.
+    """
     gcs_port = free_port(socket.SOCK_DGRAM)
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255)
     cmd = [
@@ -92,35 +106,32 @@ def _fleet_rates(n: int, workdir: Path, record: bool) -> tuple[dict[int, float],
         while not up.wait(0.2):
             if proc.poll() is not None or time.monotonic() > deadline:
                 raise AssertionError("fleet did not come up:\n" + "\n".join(output[-40:]))
-        first: dict[int, tuple[float, float]] = {}
-        last: dict[int, tuple[float, float]] = {}
+        latest: dict[int, float] = {}  # sysid -> latest sim time heard, s
         t_start = time.monotonic() + WARMUP_S
         t_end = t_start + WINDOW_S
-        pids = _children(proc.pid)
-        cpu0: float | None = None
+        pids = _descendants(proc.pid)
+        start: tuple[float, float, dict[int, float]] | None = None  # wall, CPU, sim times
         while (now := time.monotonic()) < t_end:
-            if cpu0 is None and now >= t_start:
-                cpu0 = _cpu_s(pids)
-            msg = conn.recv_match(blocking=True, timeout=0.5)
-            if msg is None or msg.get_srcComponent() != 1 or now < t_start:
+            if start is None and now >= t_start:
+                start = (now, _cpu_s(pids), dict(latest))
+            msg = conn.recv_match(blocking=True, timeout=0.1)
+            if msg is None or msg.get_srcComponent() != 1:
                 continue
             t_ms = getattr(msg, "time_boot_ms", None)
-            if t_ms is None:
-                continue
-            sample = (now, t_ms / 1000.0)
-            first.setdefault(msg.get_srcSystem(), sample)
-            last[msg.get_srcSystem()] = sample
-        cpu_used_s = _cpu_s(pids) - (cpu0 or 0.0)
+            if t_ms is not None:
+                latest[msg.get_srcSystem()] = t_ms / 1000.0
+        wall1, cpu1 = time.monotonic(), _cpu_s(pids)
         assert proc.poll() is None, "fleet died:\n" + "\n".join(output[-40:])
+        assert start is not None
+        wall0, cpu0, sim0 = start
         rates = {}
         for sysid in range(1, n + 1):
-            if sysid not in first or last[sysid][0] <= first[sysid][0]:
-                rates[sysid] = 0.0  # never heard in the window: not keeping up at all
+            if sysid not in sim0 or sysid not in latest:
+                rates[sysid] = 0.0  # not heard before and during the window: not keeping up
                 continue
-            (w0, s0), (w1, s1) = first[sysid], last[sysid]
-            rates[sysid] = (s1 - s0) / (w1 - w0)
-        sim_s = sum(rates.values()) * WINDOW_S
-        return rates, (cpu_used_s / sim_s if sim_s > 0 else float("inf"))
+            rates[sysid] = (latest[sysid] - sim0[sysid]) / (wall1 - wall0)
+        sim_s = sum(rates.values()) * (wall1 - wall0)
+        return rates, ((cpu1 - cpu0) / sim_s if sim_s > 0 else float("inf"))
     finally:
         if proc.poll() is None:
             proc.send_signal(signal.SIGTERM)
@@ -141,10 +152,11 @@ def _sweep(record: bool) -> int:
         f"{'N':>4} {'min x':>7} {'mean x':>7} {'max x':>7}  {'CPU s/sim s/vehicle':>20}"
         f"  all >= {REAL_TIME}x"
     )
-    best, n, cpu_per_sim_s = 0, 1, float("inf")
+    best, n, costs = 0, 1, []
     while n <= MAX_N:
         with tempfile.TemporaryDirectory() as tmp:
             rates, cpu_per_sim_s = _fleet_rates(n, Path(tmp), record)
+        costs.append(cpu_per_sim_s)
         values = list(rates.values())
         ok = min(values) >= REAL_TIME
         mean = sum(values) / len(values)
@@ -159,9 +171,11 @@ def _sweep(record: bool) -> int:
             break
         n *= 2
     print(f"largest fleet with every vehicle >= {REAL_TIME}x real time ({what}): {best}")
+    cost = statistics.median(costs)  # each fleet size measures the same per-vehicle cost
     print(
-        f"CPU cost {cpu_per_sim_s:.3f} core-s per vehicle sim-s: an idle core would carry about "
-        f"{1.0 / cpu_per_sim_s:.1f} vehicles at real time"
+        f"CPU cost ({what}): {cost:.4f} core-s per vehicle sim-s (median over the {len(costs)} "
+        f"fleet sizes; {cost * 1e6 / 400:.0f} µs per 400 Hz cycle of sim + fcu + worker): "
+        f"{1.0 / cost:.1f} vehicles per core in real time (issue 10 target >= 20)"
     )
     return best
 

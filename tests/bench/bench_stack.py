@@ -2,10 +2,13 @@
 
 (a) The two-process lockstep stack (launcher `--speed max`, TCP GCS flying a scripted flight:
     arm, takeoff 10 m, hold, land; telemetry also streaming to a UDP listener on the GCS port),
-    recording on and with `--no-record`: sim seconds (the vehicle's `time_boot_ms`) per wall
-    second. The gap is the recording cost (issue 6 target: <= 10 %). Also the CPU time the sim
-    and the fcu process each spend per 400 Hz cycle over the flight (Linux /proc; NaN elsewhere):
-    the figure that does not depend on how busy the machine is (issue 3).
+    recording on and with `--no-record`, and, when the fcu takes `--sim unix:PATH`, over the
+    launcher's Unix-socket HIL link as well as TCP; the configurations interleaved, REPS rounds,
+    medians printed: sim seconds (the vehicle's `time_boot_ms`) per wall second. The recording
+    gap is the recording cost (issue 6 target: <= 10 %). Also the CPU time the sim and the fcu
+    process each spend per 400 Hz cycle over the flight, and the fcu's children (the recorder
+    worker) (Linux /proc; NaN elsewhere): the figures that depend least on how busy the machine
+    is (issue 3; CPU time still grows when other work thrashes the caches).
 (b) The in-process loop (`tests/integration/harness.Loop`, no sockets) hovering for 60 s.
 Then a per-cycle breakdown of (b): physics, sensors, Autopilot.step, the rest of the harness.
 
@@ -17,6 +20,9 @@ from __future__ import annotations
 import math
 import os
 import socket
+import statistics
+import subprocess
+import sys
 import threading
 import time
 
@@ -27,6 +33,7 @@ from tests.e2e.stack import Stack, free_port
 
 pytestmark = [pytest.mark.bench, pytest.mark.filterwarnings("ignore:airframe")]
 FLIGHT_SIM_S = 60.0
+REPS = int(os.environ.get("QUADSITL_BENCH_STACK_REPS", "2"))
 FCU_HZ = 400.0  # sensor frames (lockstep steps, fcu cycles) per sim second
 TAKEOFF_ALT_M = 10.0
 
@@ -85,16 +92,54 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def scripted_flight(tmp_path, record: bool) -> dict[str, float]:
+def _descendants(pid: int) -> list[int]:
+    """Every process below `pid` (Linux /proc; [] elsewhere)."""
+    out, todo = [], [pid]
+    while todo:
+        parent = todo.pop()
+        try:
+            for tid in os.listdir(f"/proc/{parent}/task"):
+                with open(f"/proc/{parent}/task/{tid}/children") as f:
+                    kids = [int(k) for k in f.read().split()]
+                out += kids
+                todo += kids
+        except OSError:
+            continue
+    return out
+
+
+def _cpu_total_s(pids: list[int]) -> float:
+    total = 0.0
+    for pid in pids:
+        try:
+            total += _cpu_s(pid)
+        except OSError:
+            continue
+    return total
+
+
+def fcu_takes_unix_socket() -> bool:
+    """True once the fcu's `--sim` takes `unix:PATH` (its help says so)."""
+    text = subprocess.run(
+        [sys.executable, "-m", "fcu", "--help"], capture_output=True, text=True, timeout=60
+    ).stdout
+    return "unix:" in text
+
+
+def scripted_flight(tmp_path, record: bool, link: str = "tcp") -> dict[str, float]:
     """Arm, take off to 10 m, hold, land, all within 60 s of sim time; figures of the run."""
     port = free_port(socket.SOCK_DGRAM)
     sink = UdpSink(port)
-    stack = Stack(tmp_path, record=record, gcs_udp_port=port).start()
+    stack = Stack(
+        tmp_path, record=record, gcs_udp_port=port, extra_args=["--sim-link", link]
+    ).start()
     v = stack.connect()
     try:
         v.wait_armable()
-        procs = _stack_processes(stack.proc.pid)
-        cpu0 = {role: _cpu_s(pid) for role, pid in procs.items()}
+        procs = {role: [pid] for role, pid in _stack_processes(stack.proc.pid).items()}
+        if "fcu" in procs:
+            procs["worker"] = _descendants(procs["fcu"][0])  # the recorder worker, if any
+        cpu0 = {role: _cpu_total_s(pids) for role, pids in procs.items()}
         sim0, wall0 = v.sim_time_s, time.perf_counter()
         assert v.set_mode("GUIDED") == 0 and v.arm() == 0 and v.takeoff(TAKEOFF_ALT_M) == 0
         v.wait_rel_alt_m(TAKEOFF_ALT_M - 0.5, TAKEOFF_ALT_M + 0.5, minimum_duration_s=2.0)
@@ -105,7 +150,9 @@ def scripted_flight(tmp_path, record: bool) -> dict[str, float]:
             v.run_for(sim0 + FLIGHT_SIM_S - v.sim_time_s)
         sim_s, wall_s = v.sim_time_s - sim0, time.perf_counter() - wall0
         cycles = sim_s * FCU_HZ
-        cpu_us = {role: (_cpu_s(pid) - cpu0[role]) / cycles * 1e6 for role, pid in procs.items()}
+        cpu_us = {
+            role: (_cpu_total_s(pids) - cpu0[role]) / cycles * 1e6 for role, pids in procs.items()
+        }
     finally:
         v.close()
         stack.stop()
@@ -113,30 +160,55 @@ def scripted_flight(tmp_path, record: bool) -> dict[str, float]:
     size = stack.record_path.stat().st_size if record and stack.record_path.exists() else 0
     return {"sim_s": sim_s, "wall_s": wall_s, "rtf": sim_s / wall_s, "udp_datagrams":
             sink.datagrams, "mcap_bytes": size, "sim_cpu_us": cpu_us.get("sim", math.nan),
-            "fcu_cpu_us": cpu_us.get("fcu", math.nan)}  # fmt: skip
+            "fcu_cpu_us": cpu_us.get("fcu", math.nan),
+            "worker_cpu_us": cpu_us.get("worker", 0.0)}  # fmt: skip
 
 
-@pytest.mark.timeout(900)
+_COLUMNS = ("rtf", "sim_cpu_us", "fcu_cpu_us", "worker_cpu_us")
+
+
+def _row(name: str, f: dict[str, float]) -> str:
+    return (f"{name:<16}{f['sim_s']:>7.1f}{f['wall_s']:>8.2f}{f['rtf']:>9.2f}"
+            f"{f['udp_datagrams']:>8}{f['mcap_bytes'] / 1e6:>8.2f}{f['sim_cpu_us']:>9.1f}"
+            f"{f['fcu_cpu_us']:>9.1f}{f['worker_cpu_us']:>9.1f}")  # fmt: skip
+
+
+@pytest.mark.timeout(1800)
 def test_stack_real_time_factor_with_and_without_recording(tmp_path):
-    rows = []
-    for record in (True, False):
-        d = tmp_path / ("rec" if record else "norec")
-        d.mkdir()
-        rows.append((record, scripted_flight(d, record)))
+    configs = [("tcp", True), ("tcp", False)]
+    if fcu_takes_unix_socket():
+        configs += [("unix", False), ("unix", True)]
+    else:
+        print("\n(the fcu does not take --sim unix:PATH yet: TCP only)")
+    runs: dict[tuple[str, bool], list[dict[str, float]]] = {c: [] for c in configs}
     print("\nlockstep stack, --speed max, scripted 60 s flight (arm, takeoff 10 m, hold, land)")
-    print(f"{'recording':<11}{'sim s':>8}{'wall s':>9}{'sim/wall':>10}{'UDP dgrams':>12}"
-          f"{'MCAP MB':>9}{'sim CPU':>10}{'fcu CPU':>10}  (CPU: µs per 400 Hz cycle)")  # fmt: skip
-    for record, f in rows:
-        mb = f["mcap_bytes"] / 1e6
-        print(f"{'on' if record else 'off':<11}{f['sim_s']:>8.1f}{f['wall_s']:>9.2f}"
-              f"{f['rtf']:>10.2f}{f['udp_datagrams']:>12}{mb:>9.2f}"
-              f"{f['sim_cpu_us']:>10.0f}{f['fcu_cpu_us']:>10.0f}")  # fmt: skip
-    on, off = rows[0][1]["rtf"], rows[1][1]["rtf"]
-    print(
-        f"recording cost: {100.0 * (1.0 - on / off):.1f} % of the no-record speed "
-        "(issue 6 target <= 10 %)"
-    )
-    assert on > 0 and off > 0
+    print(f"{'link, recording':<16}{'sim s':>7}{'wall s':>8}{'sim/wall':>9}{'UDP':>8}"
+          f"{'MCAP MB':>8}{'sim CPU':>9}{'fcu CPU':>9}{'worker':>9}"
+          "  (CPU: µs per 400 Hz cycle)")  # fmt: skip
+    for rep in range(REPS):  # interleaved: A, B, C, A, B, C, ...
+        for link, record in configs:
+            d = tmp_path / f"{link}-{'rec' if record else 'norec'}-{rep}"
+            d.mkdir()
+            f = scripted_flight(d, record, link)
+            runs[(link, record)].append(f)
+            print(_row(f"{link}, {'on' if record else 'off'}", f), flush=True)
+    med = {c: {k: statistics.median(r[k] for r in rs) for k in _COLUMNS} for c, rs in runs.items()}
+    print(f"medians over {REPS} interleaved rounds:")
+    for (link, record), m in med.items():
+        print(f"  {link}, recording {'on ' if record else 'off'}: {m['rtf']:6.2f}x real time, "
+              f"CPU per cycle sim {m['sim_cpu_us']:.1f} µs, fcu {m['fcu_cpu_us']:.1f} µs, "
+              f"recorder worker {m['worker_cpu_us']:.1f} µs")  # fmt: skip
+    for link in ("tcp", "unix"):
+        if (link, True) in med:
+            on, off = med[(link, True)]["rtf"], med[(link, False)]["rtf"]
+            print(f"recording cost ({link}): {100.0 * (1.0 - on / off):.1f} % of the no-record "
+                  "speed (issue 6 target <= 10 %)")  # fmt: skip
+    if ("unix", False) in med:
+        tcp, unix = med[("tcp", False)], med[("unix", False)]
+        print(f"Unix vs TCP HIL link, no recording: RTF x{unix['rtf'] / tcp['rtf']:.2f}, "
+              f"sim CPU x{unix['sim_cpu_us'] / tcp['sim_cpu_us']:.2f}, "
+              f"fcu CPU x{unix['fcu_cpu_us'] / tcp['fcu_cpu_us']:.2f}")  # fmt: skip
+    assert all(r["rtf"] > 0 for rs in runs.values() for r in rs)
 
 
 def test_in_process_loop_real_time_factor_and_cycle_profile():

@@ -85,3 +85,13 @@ def test_linearize_prints_a_b_and_the_impulse_comparison(capsys, tmp_path):
     assert "A (16x16)" in out and "B (16x4)" in out
     assert "roll impulse" in out
     assert png.stat().st_size > 10_000
+
+
+def test_unix_path_that_is_not_a_socket_exits_2_and_is_left_alone(tmp_path, capsys):
+    path = tmp_path / "flight.mcap"
+    path.write_bytes(b"precious")
+    assert main(["serve", "--port", "0", "--unix", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "--unix" in err and "is not a socket" in err
+    assert path.read_bytes() == b"precious"
+    assert build_parser().parse_args(["serve"]).unix is None

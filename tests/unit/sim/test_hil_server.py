@@ -1,8 +1,10 @@
-"""The TCP edge of the HIL server on loopback (port 0), with the stand-in model."""
+"""The socket edge of the HIL server: loopback TCP (port 0) and a Unix socket, stand-in model."""
 
 from __future__ import annotations
 
+import errno
 import io
+import os
 import socket
 import threading
 
@@ -21,8 +23,14 @@ from tests.unit.sim.test_hil_messages import AUTOPILOT, actuator
 class Client:
     """A minimal autopilot: a socket and a pymavlink parser."""
 
-    def __init__(self, port: int) -> None:
-        self.sock = socket.create_connection(("127.0.0.1", port), timeout=10.0)
+    def __init__(self, where: int | str) -> None:
+        """`where`: a TCP port on loopback, or the path of the server's Unix socket."""
+        if isinstance(where, int):
+            self.sock = socket.create_connection(("127.0.0.1", where), timeout=10.0)
+        else:
+            self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            self.sock.settimeout(10.0)
+            self.sock.connect(where)
         self.mav = mavlink2.MAVLink(None)
         self.pending: list = []
 
@@ -183,3 +191,100 @@ def test_second_client_is_refused_while_one_is_connected(served):
     assert server.refused == 1
     second.close()
     first.close()
+
+
+def _lockstep(client: Client, steps: int) -> int:
+    """Answer `steps` sensors in lockstep; returns the last sensor time (µs)."""
+    t = client.next("HIL_SENSOR").time_usec
+    for _ in range(steps):
+        client.send(actuator(t, [0.2] * 4, flags=1))
+        t_next = client.next("HIL_SENSOR").time_usec
+        assert t_next == t + 2500
+        t = t_next
+    return t
+
+
+def test_unix_socket_serves_the_same_lockstep_stream_and_is_removed_at_exit(served, tmp_path):
+    start, world, _, out = served
+    path = str(tmp_path / "hil.sock")
+    server = start(unix_path=path)
+    assert out.getvalue().splitlines()[-1] == f"sim: listening on unix:{path}"
+    client = Client(path)
+    assert _lockstep(client, 300) == 2500 * 301
+    assert world.steps == 301  # one step per answer, none ahead
+    client.send(
+        mavlink2.MAVLink_param_request_read_message(1, 51, b"SIM_SPEEDUP", -1).pack(AUTOPILOT)
+    )
+    assert client.next("PARAM_VALUE").param_id == "SIM_SPEEDUP"
+    client.close()
+    server.stop()
+    for _ in range(50):  # the serve loop notices the stop within 0.2 s, then closes
+        if not os.path.exists(path):
+            break
+        threading.Event().wait(0.1)
+    assert not os.path.exists(path)
+
+
+def test_first_client_on_either_socket_is_served_and_the_other_refused(served, tmp_path):
+    start, _, _, _ = served
+    path = str(tmp_path / "hil.sock")
+    server = start(unix_path=path)
+    first = Client(path)
+    t = first.next("HIL_SENSOR").time_usec
+    second = socket.create_connection(("127.0.0.1", server.address[1]), timeout=10.0)
+    first.send(actuator(t, [0.0] * 4, flags=1))
+    t = first.next("HIL_SENSOR").time_usec
+    assert second.recv(100) == b""  # TCP refused while the Unix client is served
+    third = Client(path)
+    first.send(actuator(t, [0.0] * 4, flags=1))
+    first.next("HIL_SENSOR")
+    assert third.sock.recv(100) == b""  # and a second Unix client too
+    assert server.refused == 2
+    for sock in (second, third.sock, first.sock):
+        sock.close()
+
+
+def test_reconnect_over_the_other_socket_keeps_the_world(served, tmp_path):
+    start, _world, model, _ = served
+    path = str(tmp_path / "hil.sock")
+    server = start(unix_path=path)
+    tcp = Client(server.address[1])
+    t = _lockstep(tcp, 100)
+    z_at_disconnect = model.z_m
+    tcp.close()
+    unix = Client(path)
+    assert unix.next("HIL_SENSOR").time_usec > t
+    assert model.z_m == pytest.approx(z_at_disconnect, abs=0.02)
+    assert server.connections == 2
+    unix.close()
+
+
+def _session() -> HilSession:
+    model = StandInModel(spawn_alt_m=10.0)
+    sensors = SensorSuite(SensorConfig.noiseless(), np.random.default_rng(0), DEFAULT_HOME)
+    return HilSession(SimWorld(model, sensors, step_us=2500), warn=None)
+
+
+def test_unix_path_that_is_not_a_socket_is_refused_and_left_alone(tmp_path):
+    path = tmp_path / "notes.txt"
+    path.write_text("keep me")
+    with pytest.raises(ValueError, match="exists and is not a socket"):
+        HilServer(_session(), port=0, unix_path=str(path), log=io.StringIO())
+    assert path.read_text() == "keep me"
+
+
+def test_unix_path_of_a_live_server_is_refused_and_a_stale_one_replaced(tmp_path):
+    path = str(tmp_path / "hil.sock")
+    live = HilServer(_session(), port=0, unix_path=path, log=io.StringIO())
+    with pytest.raises(OSError) as exc:
+        HilServer(_session(), port=0, unix_path=path, log=io.StringIO())
+    assert exc.value.errno == errno.EADDRINUSE
+    live._unix_listener.close()  # the process died without cleaning up: a stale socket file
+    assert os.path.exists(path)
+    again = HilServer(_session(), port=0, unix_path=path, log=io.StringIO())
+    client = Client(path)  # the new server listens there
+    live.close()  # the old server's close leaves the new server's socket alone
+    assert os.path.exists(path)
+    again.close()
+    client.close()
+    assert not os.path.exists(path)

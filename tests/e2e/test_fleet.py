@@ -198,9 +198,12 @@ class FleetLink:
 def test_three_vehicles_fly_independently_by_sysid(tmp_path: Path) -> None:
     gcs_port = free_port(socket.SOCK_DGRAM)
     link = FleetLink(gcs_port)
+    # Paced at 2x real time, not --speed max: three vehicles at full speed stream ~20k
+    # messages/s into this one pymavlink client, which falls behind by more than its sim-time
+    # windows on 2 busy cores (the test is about independence, not throughput: bench_fleet).
     stack = Stack(
         tmp_path,
-        speed="max",
+        speed="2",
         tcp_port=_free_base(socket.SOCK_STREAM, 10, 3),
         gcs_udp_port=gcs_port,
         api_udp_port=_free_base(socket.SOCK_DGRAM, 1, 3),

@@ -40,6 +40,14 @@ Instance i (0-based) gets:
 
 With ``-n 1`` (the default) nothing is offset or renamed: the stack is exactly the single vehicle.
 
+CPU placement (``--cpu-pin``, Linux): with ``auto`` (the default) each sim/fcu pair is pinned to
+one CPU, pair i to the i-th allowed CPU (round robin). The pair runs in lockstep, one process
+waiting while the other computes, so one core holds it; a hand-over on the same core skips the
+cross-CPU wake-up, and the caches stay warm. Measured on a 2-core VM, interleaved: 16 -> 20x real
+time, sim CPU per cycle 64 -> 52 us and fcu 104 -> 73 us. The fcu's recorder worker moves itself
+to the other CPUs ($QUADSITL_RECORDER_CPUS, read by logs.recorder_worker). ``off`` leaves
+placement to the scheduler.
+
 The HIL link between a pair (``--sim-link``): ``tcp`` (the fcu connects to the sim's TCP port) or
 ``unix``: the launcher makes a private temporary directory (mode 0700, removed at exit) and gives
 each pair its own Unix-domain socket in it (``sim serve --unix PATH``, ``fcu --sim unix:PATH``),
@@ -142,6 +150,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed for sensor noise and turbulence")
     p.add_argument("--spawn-alt", type=float, default=0.0, help="start this many metres up")
     p.add_argument("--sim-port", type=int, default=4560, help="sim HIL TCP port (0 = any free)")
+    p.add_argument(
+        "--cpu-pin",
+        choices=("auto", "off"),
+        default="auto",
+        help="auto: pin each sim/fcu pair to one CPU (round robin; Linux), off: let the OS place",
+    )
     p.add_argument(
         "--sim-link",
         choices=SIM_LINKS,
@@ -484,6 +498,31 @@ def _stop(children: list[Child], timeout_s: float = 5.0) -> None:
             c.proc.wait()
 
 
+def pair_cpus(n_pairs: int, allowed: set[int] | None) -> list[int | None]:
+    """The CPU each sim/fcu pair is pinned to (round robin over `allowed`); all None when the
+    platform cannot pin (`allowed` None) or only one CPU is allowed (nothing to choose)."""
+    if not allowed or len(allowed) < 2:
+        return [None] * n_pairs
+    cpus = sorted(allowed)
+    return [cpus[i % len(cpus)] for i in range(n_pairs)]
+
+
+def allowed_cpus() -> set[int] | None:
+    """The CPUs this process may run on (Linux), None where affinity is not supported."""
+    getter = getattr(os, "sched_getaffinity", None)
+    return set(getter(0)) if getter is not None else None
+
+
+def pin_process(pid: int, cpu: int | None) -> None:
+    """Pin `pid` to `cpu` (None: leave it); a process that already ended is not an error."""
+    if cpu is None:
+        return
+    try:
+        os.sched_setaffinity(pid, {cpu})
+    except (ProcessLookupError, OSError):
+        pass
+
+
 def with_unix_paths(plans: list[VehiclePlan], folder: str) -> list[VehiclePlan]:
     """The plans with one HIL socket each in `folder`: sim.sock, or sim<i>.sock in a fleet."""
     return [replace(p, unix_path=os.path.join(folder, f"{p.sim_name}.sock")) for p in plans]
@@ -604,10 +643,22 @@ def _supervise(
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
 
+    allowed = allowed_cpus() if args.cpu_pin == "auto" else None
+    cpus = pair_cpus(len(plans), allowed)
+    cpu_of: dict[str, int | None] = {}
+    env_of: dict[str, dict[str, str]] = {}
+    for plan, cpu in zip(plans, cpus, strict=True):
+        cpu_of[plan.sim_name] = cpu_of[plan.fcu_name] = cpu
+        if cpu is not None and allowed:  # the fcu's recorder worker: off the pair's CPU
+            others = ",".join(str(c) for c in sorted(allowed - {cpu}))
+            env_of[plan.fcu_name] = dict(env, QUADSITL_RECORDER_CPUS=others)
+
     def spawn(name: str, cmd: list[str]) -> Child:
         proc = subprocess.Popen(
-            cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, bufsize=1
-        )
+            cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            env=env_of.get(name, env), bufsize=1,
+        )  # fmt: skip
+        pin_process(proc.pid, cpu_of.get(name))  # before the interpreter is up: inherited by all
         child = Child(name, proc)
         children.append(child)
         threading.Thread(target=_reader, args=(child, lines, not args.quiet), daemon=True).start()

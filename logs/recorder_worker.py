@@ -84,8 +84,32 @@ def _reply(obj: dict) -> None:
     sys.stdout.buffer.flush()
 
 
+RECORDER_CPUS_ENV = "QUADSITL_RECORDER_CPUS"  # set by the launcher: "1" or "1,2,3"
+
+
+def move_to_recorder_cpus() -> None:
+    """Run on the CPUs the launcher set aside for recording, if it named any.
+
+    The launcher pins each sim/fcu pair to one CPU (lockstep: one core holds the pair); this
+    process inherits the fcu's pin and would take time from the flight loop on its core. The
+    launcher names the other allowed CPUs in $QUADSITL_RECORDER_CPUS; unset (a standalone fcu)
+    or unusable, the worker stays where it was started. Linux only; elsewhere a no-op.
+    """
+    text = os.environ.get(RECORDER_CPUS_ENV, "")
+    setter = getattr(os, "sched_setaffinity", None)
+    if not text or setter is None:
+        return
+    try:
+        cpus = {int(c) for c in text.split(",") if c.strip()}
+        if cpus:
+            setter(0, cpus)
+    except (ValueError, OSError):
+        pass
+
+
 def main() -> int:
     """Run until stdin closes; exit 0 when the MCAP file was finished cleanly."""
+    move_to_recorder_cpus()
     # Ctrl-C / SIGTERM to the process group are the parent's business: it closes the pipe and
     # this process then finishes the file. Only SIGKILL stops it early (losing <= 1 s).
     signal.signal(signal.SIGINT, signal.SIG_IGN)

@@ -150,6 +150,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--speed", type=_speed, default=1.0, metavar="1|N|max", help="real-time factor or max"
     )
     serve.add_argument(
+        "--pace-quantum-ms",
+        type=_nonneg_float,
+        default=10.0,
+        metavar="MS",
+        help="paced speeds: run the steps of each MS of sim time back to back, then sleep "
+        "(one wake-up per quantum; sim time leads the wall by < MS); 0 = pace every step",
+    )
+    serve.add_argument(
         "--stop-at",
         type=_stop_at,
         default=0.0,
@@ -353,7 +361,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
             port=args.port,
             unix_path=args.unix,
             speed=args.speed,
-            clock=PacedClock(1.0 if args.speed is None else args.speed),
+            clock=PacedClock(
+                1.0 if args.speed is None else args.speed,
+                quantum_us=round(args.pace_quantum_ms * 1000.0),
+            ),
             reset_on_connect=args.reset_on_connect,
         )
     except ValueError as exc:

@@ -6,6 +6,12 @@ reads the wall clock. `PacedClock` maps sim time to wall time as `wall = anchor_
 (sim - anchor_sim) / speed`; `speed=None` means "max": never wait. Changing the speed re-anchors
 at the current sim time, so a run-time SIM_SPEEDUP change does not jump.
 
+`quantum_us` paces in bursts: the steps of one quantum (10 ms of sim time in `sim serve`) are
+due together at the quantum's start, so a paced sim wakes from sleep once per quantum, not once
+per 2.5 ms step. Waking a sleeping process (and a cold CPU) costs far more than a step run
+back-to-back with the last, which is what bounds how many vehicles hold real time on a core. Sim
+time then leads the wall by less than one quantum; `quantum_us=0` paces every step exactly.
+
 `ManualWallClock` is the test double for the wall clock (seconds, advanced by hand).
 """
 
@@ -51,7 +57,11 @@ class PacedClock:
     Units: sim time in integer microseconds, wall time in seconds from `wall` (monotonic).
     """
 
-    def __init__(self, speed: float | None, wall: WallClock = time.monotonic) -> None:
+    def __init__(self, speed: float | None, wall: WallClock = time.monotonic,
+                 quantum_us: int = 0) -> None:  # fmt: skip
+        if quantum_us < 0:
+            raise ValueError(f"quantum_us must be >= 0, got {quantum_us!r}")
+        self._quantum_us = int(quantum_us)
         self._wall = wall
         self._speed = self._checked(speed)
         self._anchor_wall_s = wall()
@@ -95,7 +105,10 @@ class PacedClock:
         """
         if self._speed is None:
             return 0.0
-        due_wall_s = self._anchor_wall_s + (sim_time_us - self._anchor_sim_us) * 1e-6 / self._speed
+        ahead_us = sim_time_us - self._anchor_sim_us
+        if self._quantum_us > 1:  # due with the first step of its quantum
+            ahead_us -= ahead_us % self._quantum_us
+        due_wall_s = self._anchor_wall_s + ahead_us * 1e-6 / self._speed
         delay = due_wall_s - self._wall()
         if delay < -1.0:
             self.reanchor(sim_time_us)

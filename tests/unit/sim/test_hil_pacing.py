@@ -49,3 +49,17 @@ def test_parse_speed():
             parse_speed(bad)
     with pytest.raises(ValueError):
         PacedClock(0.0)
+
+
+def test_a_pacing_quantum_makes_its_steps_due_together_at_its_start():
+    wall = ManualWallClock()
+    clock = PacedClock(1.0, wall, quantum_us=10_000)
+    assert clock.delay_s(10_000) == pytest.approx(0.010)  # first step of the 2nd quantum
+    wall.advance(0.010)
+    for t_us in (10_000, 12_500, 15_000, 17_500):  # the rest of it: due now, run back to back
+        assert clock.delay_s(t_us) == 0.0
+    assert clock.delay_s(20_000) == pytest.approx(0.010)  # the next one waits a quantum
+    exact = PacedClock(1.0, ManualWallClock(), quantum_us=0)
+    assert exact.delay_s(17_500) == pytest.approx(0.0175)
+    with pytest.raises(ValueError, match="quantum"):
+        PacedClock(1.0, wall, quantum_us=-1)

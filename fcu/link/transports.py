@@ -250,8 +250,17 @@ class UdpOutLink(Link):
         self._sock.close()
 
 
+TCP_BACKLOG_BYTES = 4 << 20  # per client: bytes queued beyond what its socket took
+
+
 class TcpServerLink(Link):
-    """TCP server (5760, Mission Planner style) with any number of clients."""
+    """TCP server (5760, Mission Planner style) with any number of clients.
+
+    Sends never block the flight loop and never cut a frame: what a client's socket does not
+    take now waits in that client's backlog (in order) and goes out on the next send or poll.
+    Only a client more than `TCP_BACKLOG_BYTES` behind loses frames, whole ones (counted in
+    `tx_errors`), like a saturated radio; a COMMAND_ACK behind a burst of telemetry still arrives.
+    """
 
     def __init__(
         self,
@@ -269,10 +278,26 @@ class TcpServerLink(Link):
         self._server.listen(8)
         self._server.setblocking(False)
         self._clients: dict[Peer, socket.socket] = {}
+        self._backlog: dict[Peer, bytearray] = {}
 
     @property
     def local_address(self) -> Peer:
         return self._server.getsockname()
+
+    def _flush(self, peer: Peer, sock: socket.socket) -> bool:
+        """Give `peer`'s socket what it takes of its backlog; True when the backlog is empty."""
+        pending = self._backlog.get(peer)
+        if not pending:
+            return True
+        try:
+            n = sock.send(pending)
+        except (BlockingIOError, InterruptedError):
+            return False
+        except OSError:
+            self._drop(peer)
+            return False
+        del pending[:n]
+        return not pending
 
     def _accept(self) -> None:
         while True:
@@ -287,6 +312,7 @@ class TcpServerLink(Link):
             self._clients[peer] = sock
 
     def _drop(self, peer: Peer) -> None:
+        self._backlog.pop(peer, None)
         sock = self._clients.pop(peer, None)
         if sock is not None:
             with contextlib.suppress(OSError):
@@ -297,6 +323,8 @@ class TcpServerLink(Link):
         self._accept()
         out: list[Received] = []
         for peer, sock in list(self._clients.items()):
+            if peer in self._backlog:
+                self._flush(peer, sock)
             while True:
                 try:
                     data = sock.recv(_RECV_BYTES)
@@ -319,15 +347,25 @@ class TcpServerLink(Link):
         for p, sock in targets:
             if sock is None:
                 continue
-            try:
-                sock.sendall(raw)
-            except BlockingIOError:
-                # A client that cannot keep up loses frames, like a saturated radio.
-                self.counters.tx_errors += 1
+            pending = self._backlog.get(p)
+            if pending and not self._flush(p, sock):
+                if p not in self._clients:
+                    continue  # the flush found it gone
+                if len(pending) + len(raw) > TCP_BACKLOG_BYTES:
+                    self.counters.tx_errors += 1  # too far behind: this frame is lost, whole
+                    continue
+                pending += raw
+                self._sent(p, raw)
                 continue
+            try:
+                n = sock.send(raw)
+            except (BlockingIOError, InterruptedError):
+                n = 0
             except OSError:
                 self._drop(p)
                 continue
+            if n < len(raw):  # the rest waits, in order, for the next send or poll
+                self._backlog.setdefault(p, bytearray()).extend(raw[n:])
             self._sent(p, raw)
 
     def fileno_list(self) -> list[socket.socket]:

@@ -361,10 +361,11 @@ def cmd_serve(args: argparse.Namespace) -> int:
             port=args.port,
             unix_path=args.unix,
             speed=args.speed,
-            clock=PacedClock(
-                1.0 if args.speed is None else args.speed,
-                quantum_us=round(args.pace_quantum_ms * 1000.0),
-            ),
+            # --speed max: the exact per-step clock, as before (it paces the real-time stream
+            # while no autopilot answers in lockstep); quanta are for paced speeds
+            clock=PacedClock(1.0, quantum_us=0)
+            if args.speed is None
+            else PacedClock(args.speed, quantum_us=round(args.pace_quantum_ms * 1000.0)),
             reset_on_connect=args.reset_on_connect,
         )
     except ValueError as exc:

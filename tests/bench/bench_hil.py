@@ -148,6 +148,18 @@ def _wait_sim_time(gcs: socket.socket, rx, timeout_s: float = 60.0) -> tuple[flo
     raise RuntimeError("the fcu sent no ATTITUDE")
 
 
+def _stop_pair(fcu: subprocess.Popen, sim, gcs) -> None:
+    """SIGTERM the fcu (kill it after 10 s), stop the sim, close the GCS socket."""
+    fcu.send_signal(signal.SIGTERM)
+    try:
+        fcu.wait(timeout=10.0)
+    except subprocess.TimeoutExpired:
+        fcu.kill()
+        fcu.wait()
+    sim.stop()
+    gcs.close()
+
+
 def test_real_fcu_lockstep_real_time_factor():
     sim = start_sim("--airframe", "kisilowski2020")
     gcs = _free_udp_port()
@@ -167,14 +179,7 @@ def test_real_fcu_lockstep_real_time_factor():
         time.sleep(10.0)
         t1_sim, t1_wall = _wait_sim_time(gcs, rx)
     finally:
-        fcu.send_signal(signal.SIGTERM)
-        try:
-            fcu.wait(timeout=10.0)
-        except subprocess.TimeoutExpired:
-            fcu.kill()
-            fcu.wait()
-        sim.stop()
-        gcs.close()
+        _stop_pair(fcu, sim, gcs)
     rtf = (t1_sim - t0_sim) / (t1_wall - t0_wall)
     print(
         f"\nHIL lockstep with the real fcu (disarmed, 400 Hz, sim --speed max): real-time factor "
@@ -367,14 +372,7 @@ def test_real_fcu_cpu_per_cycle_over_tcp_and_unix_socket():
                 t1, _ = _wait_sim_time(gcs, rx)
                 cpu1 = (_proc_cpu_s(fcu.pid), _proc_cpu_s(sim.proc.pid))
             finally:
-                fcu.send_signal(signal.SIGTERM)
-                try:
-                    fcu.wait(timeout=10.0)
-                except subprocess.TimeoutExpired:
-                    fcu.kill()
-                    fcu.wait()
-                sim.stop()
-                gcs.close()
+                _stop_pair(fcu, sim, gcs)
             cycles = (t1 - t0) / STEP_S
             rows[kind].append(
                 ((cpu1[0] - cpu0[0]) / cycles * 1e6, (cpu1[1] - cpu0[1]) / cycles * 1e6,

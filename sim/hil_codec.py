@@ -193,11 +193,20 @@ def write_frame(
     `values` are the payload struct's values in wire order. Same bytes as `pack_frame`. `buf`
     needs `plan.max_frame_len` bytes free at `offset`.
     """
+    start = offset + HEADER_LEN
+    end = start + plan.payload_len
     plan.struct.pack_into(
         buf, offset, MAGIC_V2, plan.payload_len, 0, 0, seq, sysid, compid, plan.id_lo,
         plan.id_hi, *values,
     )  # fmt: skip
-    return _seal(plan, buf, view, offset)
+    if buf[end - 1] == 0:  # MAVLink 2 trims trailing zeros (keeping one byte), found in C
+        end = start + max(1, len(view[start:end].tobytes().rstrip(b"\0")))
+    buf[offset + 1] = end - start
+    buf[end] = plan.crc_extra  # the CRC covers len..payload, then CRC_EXTRA: one call in place
+    crc = mcrf4xx(view[offset + 1 : end + 1])
+    buf[end] = crc & 0xFF
+    buf[end + 1] = crc >> 8
+    return end + 2
 
 
 def finish_frame(
@@ -214,18 +223,12 @@ def finish_frame(
     _HEADER.pack_into(
         buf, offset, MAGIC_V2, plan.payload_len, 0, 0, seq, sysid, compid, plan.id_lo, plan.id_hi
     )
-    return _seal(plan, buf, view, offset)
-
-
-def _seal(plan: FramePlan, buf: bytearray, view: memoryview, offset: int) -> int:
-    """Trim the packed frame at `offset` (MAVLink 2 drops trailing zero bytes, keeping one) and
-    append its CRC in place; returns the offset after the frame."""
     start = offset + HEADER_LEN
     end = start + plan.payload_len
-    if buf[end - 1] == 0:  # the zeros are found in C (rstrip)
+    if buf[end - 1] == 0:
         end = start + max(1, len(view[start:end].tobytes().rstrip(b"\0")))
     buf[offset + 1] = end - start
-    buf[end] = plan.crc_extra  # the CRC covers len..payload, then CRC_EXTRA: one call
+    buf[end] = plan.crc_extra
     crc = mcrf4xx(view[offset + 1 : end + 1])
     buf[end] = crc & 0xFF
     buf[end + 1] = crc >> 8

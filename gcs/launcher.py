@@ -87,6 +87,13 @@ SIM_LINKS = ("tcp", "unix")
 #: --unix PATH`, `fcu --sim unix:PATH`) works end to end; the default stays "tcp": in the stack
 #: benchmark the two measured the same (16.7x vs 16.5x real time, interleaved).
 DEFAULT_SIM_LINK = "tcp"
+#: Pacing quantum of a fleet's sims (ms of sim time run back to back per wake-up) when
+#: --pace-quantum-ms is not given; a single vehicle keeps the sim's own 10 ms. Every wake-up of a
+#: pair from sleep costs far more CPU than a lockstep step (cold caches): with 4 vehicles paced at
+#: 1x, 10/25/50/100 ms cost 0.094/0.087/0.070/0.062 core-s per vehicle sim-s (bench_fleet's
+#: measure, interleaved). 50 ms keeps telemetry bursts and command latency well under what a
+#: GCS shows (10 Hz streams) while cutting that cost by a quarter.
+FLEET_PACE_QUANTUM_MS = 50.0
 
 
 @dataclass
@@ -136,6 +143,16 @@ def build_parser() -> argparse.ArgumentParser:
         "--speed",
         default="1",
         help="sim pacing: 1 = real time, N = N times real time, max = as fast as possible",
+    )
+    p.add_argument(
+        "--pace-quantum-ms",
+        type=float,
+        default=None,
+        metavar="MS",
+        help="sim: at paced speeds run each MS of sim time back to back, then sleep (fewer "
+        "wake-ups: what lets a fleet keep real time; sim time leads the wall by < MS); "
+        f"default: the sim's own 10 ms for one vehicle, {FLEET_PACE_QUANTUM_MS:g} ms for a "
+        "fleet (-n > 1); 0 = pace every step",
     )
     p.add_argument(
         "--stop-at",
@@ -256,6 +273,10 @@ def _validate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None
             parser.error(f"--home must be LAT,LON,ALT, not {args.home!r}")
         if not (-90 <= lat <= 90 and -180 <= lon <= 180):
             parser.error(f"--home latitude/longitude out of range: {args.home!r}")
+    if args.pace_quantum_ms is not None and not (
+        math.isfinite(args.pace_quantum_ms) and 0.0 <= args.pace_quantum_ms <= 1000.0
+    ):
+        parser.error(f"--pace-quantum-ms must be 0..1000 ms, not {args.pace_quantum_ms!r}")
     if not (math.isfinite(args.stop_at) and args.stop_at >= 0.0):
         parser.error(f"--stop-at must be a time >= 0 s, not {args.stop_at!r}")
     for out in args.out or []:
@@ -541,6 +562,11 @@ def _sim_cmd(args: argparse.Namespace, plan: VehiclePlan) -> list[str]:
         cmd += [f"--home={plan.home}"]  # '=': a southern latitude starts with '-'
     if args.stop_at > 0.0:
         cmd += ["--stop-at", repr(args.stop_at)]
+    quantum_ms = args.pace_quantum_ms
+    if quantum_ms is None and args.count > 1:
+        quantum_ms = FLEET_PACE_QUANTUM_MS
+    if quantum_ms is not None:
+        cmd += ["--pace-quantum-ms", repr(quantum_ms)]
     if plan.unix_path:
         cmd += ["--unix", plan.unix_path]
     return cmd

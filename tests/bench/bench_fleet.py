@@ -70,7 +70,9 @@ def _cpu_s(pids: list[int]) -> float:
     return total / os.sysconf("SC_CLK_TCK")
 
 
-def _fleet_rates(n: int, workdir: Path, record: bool) -> tuple[dict[int, float], float]:
+def _fleet_rates(
+    n: int, workdir: Path, record: bool, extra: tuple[str, ...] = ()
+) -> tuple[dict[int, float], float]:
     """Sim/wall rate per sysid for a fleet of `n` at --speed 1, and CPU s per vehicle sim s.
 
     CPU (all the launcher's descendants) and every vehicle's latest sim time are read at the
@@ -85,6 +87,7 @@ def _fleet_rates(n: int, workdir: Path, record: bool) -> tuple[dict[int, float],
     ]  # fmt: skip
     if not record:
         cmd.append("--no-record")
+    cmd += extra
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
         cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,

@@ -37,10 +37,12 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 from sim.geo import GeoPoint, LocalTangentFrame
 from sim.physics import layout as L
+from sim.physics.borrow import borrow
+from sim.physics.entry import entry_point
 from sim.physics.state import VehicleState
 from sim.physics.view import VehicleView
 
@@ -387,7 +389,7 @@ class SensorSuite:
                 buf = self._pack_truth(state)
         if type(time_us) is not int:
             time_us = int(time_us)
-        flags, accel, gyro = _sample_kernel(buf, time_us, self._f, self._ist, self._hist)
+        flags, accel, gyro = _sample_entry(buf, time_us, self._f, self._ist, self._hist)
         r = _new(SensorReadings)
         if flags & _F_IMU:
             imu = _new(ImuReading)
@@ -565,7 +567,14 @@ def _clip(v: float, lim: float) -> float:
     return min(lim, max(-lim, v))
 
 
-@njit(cache=True)
+_F8_1D = types.float64[::1]
+_TRIPLE = types.UniTuple(types.float64, 3)
+_SAMPLE_SIG = types.Tuple((types.int64, _TRIPLE, _TRIPLE))(
+    _F8_1D, types.int64, _F8_1D, types.int64[::1], types.float64[:, ::1]
+)
+
+
+@njit(_SAMPLE_SIG, cache=True)
 def _sample_kernel(truth, time_us, f, ist, hist):
     """One `SensorSuite.sample`: schedules, latency ring, IMU and the due slower sensors.
 
@@ -573,8 +582,13 @@ def _sample_kernel(truth, time_us, f, ist, hist):
     _F_* sections). Returns (flags, (accel x, y, z), (gyro x, y, z)); the baro / mag / GPS numbers
     go to `out` (see the _O_* indices). Normals are taken from ist[_I_NORMAL_POS] on; the
     _F_REFILL flag asks for a new block. The IMU triples come back as tuples (the reading's
-    own fields, boxed once by numba).
+    own fields, boxed once by numba). The arrays are borrowed for the call (`sim.physics.borrow`:
+    no reference counting in the helper calls).
     """
+    truth = borrow(truth)
+    f = borrow(f)
+    ist = borrow(ist)
+    hist = borrow(hist)
     cfg = f[_F_CFG : _F_CFG + _C_N]
     st = f[_F_ST : _F_ST + _S_N]
     out = f[_F_OUT : _F_OUT + _O_N]
@@ -717,6 +731,11 @@ def _sample_kernel(truth, time_us, f, ist, hist):
     if pos + _NORMALS_PER_CALL_MAX > normals.shape[0]:
         flags |= _F_REFILL
     return flags, (ax, ay, az), (gx, gy, gz)
+
+
+# the kernel's compiled wrapper, called without the dispatcher's type resolution (see
+# sim.physics.entry): `sample` passes its own arrays and a C-contiguous float64 truth vector
+_sample_entry = entry_point(_sample_kernel)
 
 
 def rotate_world_to_body(q_wxyz: np.ndarray, v_world: np.ndarray) -> np.ndarray:

@@ -30,9 +30,10 @@ from dataclasses import replace
 from typing import Protocol
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 from sim.physics import layout as L
+from sim.physics.entry import entry_point
 from sim.physics.state import VehicleState
 from sim.physics.view import VehicleView
 from sim.sensors import SensorReadings, SensorSuite
@@ -114,7 +115,10 @@ def state_diverged(state: Truth) -> bool:
     return float(np.dot(omega, omega)) > BODY_RATE_LIMIT_RAD_S**2
 
 
-@njit(cache=True)
+@njit(
+    types.Tuple((types.boolean, types.float64, types.float64))(types.float64[::1], types.float64),
+    cache=True,
+)
 def _view_health(buf, rate_limit_sq: float):
     """(diverged, battery_a, battery_v) of a view vector: `state_diverged` in one pass.
 
@@ -129,6 +133,11 @@ def _view_health(buf, rate_limit_sq: float):
     r = buf[L.V_OMEGA + 2]
     diverged = not finite or p * p + q * q + r * r > rate_limit_sq
     return diverged, buf[L.V_BATT_I], buf[L.V_BATT_V]
+
+
+# the kernel's compiled wrapper without the dispatcher's type resolution (sim.physics.entry):
+# `SimWorld.step` passes only its own view buffer (C-contiguous float64, N_VIEW)
+_view_health_entry = entry_point(_view_health)
 
 
 def substeps_per_step(physics_rate_hz: float, step_us: int) -> int:
@@ -237,13 +246,14 @@ class SimWorld:
             buf = view.buf
             # any 4 numbers: the model checks them (ValueError "4 numbers" / "finite")
             self.model.advance_fast(motor_cmd_norm, dt_s, buf)
-            self.steps += 1
-            diverged, current_a, voltage_v = _view_health(buf, _RATE_LIMIT_SQ)
+            steps = self.steps + 1
+            self.steps = steps
+            diverged, current_a, voltage_v = _view_health_entry(buf, _RATE_LIMIT_SQ)
             if not diverged:
                 if math.isfinite(current_a):
                     self.consumed_mah += current_a * dt_s / 3.6
                     self.consumed_j += current_a * voltage_v * dt_s
-                return view, self.sensors.sample(view, self.steps * self.step_us)
+                return view, self.sensors.sample(view, steps * self.step_us)
             state = view
         else:
             state = self.model.advance(motor_cmd_norm, dt_s)

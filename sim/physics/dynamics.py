@@ -9,7 +9,9 @@ the same seed and inputs give a bit-identical trajectory.
 One step (`step_into`): classic fixed-step RK4 over the continuous states x[0:22] with the
 motor command held, then once per step: quaternion renormalised, rotor speeds clamped >= 0,
 turbulence and VRS noise filters advanced (exact AR(1) discretisation), ground contact
-resolved. Frames: world NED, body FRD, quaternion (w, x, y, z) body -> world.
+resolved. Frames: world NED, body FRD, quaternion (w, x, y, z) body -> world. Each derivative
+solves the four rotors' inflow in lockstep (`sim.physics.rotor_lanes`, through lane rows of the
+output vector): bit for bit the per-rotor solve, with the four Newton chains overlapped.
 
 Equations (paper numbering, Kisilowski et al. 2020):
 - forces, eq. 21/23: m a = R (sum_i (H_xi, H_yi, -T_i) + W_F) + m g e_D - 1/2 rho C_d A v|v|
@@ -32,7 +34,9 @@ import numpy as np
 from numba import njit, types
 
 from sim.physics import layout as L
-from sim.physics.rotor_aero import rotor_constants, rotor_loads_with
+from sim.physics.borrow import borrow
+from sim.physics.rotor_aero import rotor_constants
+from sim.physics.rotor_lanes import rotor_loads4
 
 SQRT3 = math.sqrt(3.0)
 FT_PER_M = 1.0 / 0.3048
@@ -224,24 +228,37 @@ def derivative(x, u, p, dx, y) -> None:
     ge_on = p[L.P_GE] > 0.5 and p[L.P_GROUND] > 0.5
     omega_r = 0.0
     p_elec = 0.0
-    rc = rotor_constants(rho, p)  # density-dependent rotor constants, shared by the 4 rotors
+    # the four rotors' aero loads are solved in lockstep (sim.physics.rotor_lanes): write
+    # each rotor's inputs into its lane of y, solve, read the loads back in rotor order
+    for i in range(4):
+        rx = p[L.P_ROTOR_X + i]
+        ry = p[L.P_ROTOR_Y + i]
+        rz = -h
+        w_i = x[L.X_MOTOR_W + i]
+        omega_r += p[L.P_SPIN + i] * w_i
+        # hub air-relative velocity: body velocity + omega x r
+        y[L.Y_L_W + i] = w_i
+        y[L.Y_L_VX + i] = bx + wq * rz - wr * ry
+        y[L.Y_L_VY + i] = by + wr * rx - wp * rz
+        y[L.Y_L_VZ + i] = bz + wp * ry - wq * rx
+        y[L.Y_L_NOISE + i] = x[L.X_VRS + i]
+        # rotor height above the ground (world z of the hub), for ground effect
+        hub_d = z + r20 * rx + r21 * ry + r22 * rz
+        y[L.Y_L_GE_H + i] = p[L.P_GEAR_H] - (hub_d + h)
+    # density-dependent rotor constants, shared by the 4 rotors
+    rotor_loads4(y, rotor_constants(rho, p), p, vrs_on, ge_on)
     for i in range(4):
         rx = p[L.P_ROTOR_X + i]
         ry = p[L.P_ROTOR_Y + i]
         rz = -h
         spin = p[L.P_SPIN + i]
         w_i = x[L.X_MOTOR_W + i]
-        omega_r += spin * w_i
-        # hub air-relative velocity: body velocity + omega x r
-        hx = bx + wq * rz - wr * ry
-        hy = by + wr * rx - wp * rz
-        hz = bz + wp * ry - wq * rx
-        # rotor height above the ground (world z of the hub), for ground effect
-        hub_d = z + r20 * rx + r21 * ry + r22 * rz
-        ge_height = p[L.P_GEAR_H] - (hub_d + h)
-        thrust, torque, hfx, hfy, rmx, rmy, v_i, _sev = rotor_loads_with(
-            w_i, hx, hy, hz, rc, p, vrs_on, x[L.X_VRS + i], ge_height, ge_on, p[L.P_GE_MAX]
-        )
+        thrust = y[L.Y_THRUST + i]
+        torque = y[L.Y_ROTOR_Q + i]
+        hfx = y[L.Y_L_HFX + i]
+        hfy = y[L.Y_L_HFY + i]
+        rmx = y[L.Y_L_RMX + i]
+        rmy = y[L.Y_L_RMY + i]
         # force on the body at the hub: (hfx, hfy, -thrust)
         fx += hfx
         fy += hfy
@@ -274,9 +291,6 @@ def derivative(x, u, p, dx, y) -> None:
             dw = 0.0
         dx[L.X_MOTOR_W + i] = dw
         mz += spin * reaction
-        y[L.Y_THRUST + i] = thrust
-        y[L.Y_INDUCED_V + i] = v_i
-        y[L.Y_ROTOR_Q + i] = torque
     if not dc:
         c = ocv - r_b * i_av
         disc = c * c - 4.0 * r_b * p_elec
@@ -565,7 +579,7 @@ _F8 = types.float64
 @njit(cache=True)
 def _view_rows(x, u, p, dx, y, v) -> None:
     """Fill the view vector v from x under u (one derivative on a zeroed output row y)."""
-    for k in range(L.N_OUT):
+    for k in range(L.N_DIAG):
         y[k] = 0.0
     derivative(x, u, p, dx, y)
     v[L.V_TIME] = x[L.X_TIME]
@@ -613,9 +627,13 @@ def _clip01(c: float) -> float:
 
 @njit(types.void(_MEM, _VEC), cache=True)
 def view_mem(mem, v) -> None:
-    """`view_into` on a model memory (layout.M_*): v from the state and command held there."""
+    """`view_into` on a model memory (layout.M_*): v from the state and command held there.
+
+    The rows are borrowed (`sim.physics.borrow`) for the call: no reference counting inside.
+    """
     w = L.M_WORK
-    _view_rows(mem[L.M_X], mem[L.M_U], mem[L.M_P], mem[w], mem[w + 5], v)
+    m = borrow(mem)
+    _view_rows(m[L.M_X], m[L.M_U], m[L.M_P], m[w], m[w + 5], borrow(v))
 
 
 @njit(types.int64(_MEM, _MEM, _VEC, _F8, _F8, _F8, _F8), cache=True)
@@ -630,8 +648,12 @@ def advance_mem(mem, noise, v, c0, c1, c2, c3) -> int:
     Returns ADVANCE_OK; ADVANCE_REFUSED (a command is not finite) with nothing touched; or
     ADVANCE_NEED_NOISE (the noise has fewer than n rows left from the row) with only the
     command row written: refill the block, set the row to 0 and call again.
-    Same arithmetic as `advance_n` + `outputs`.
+    Same arithmetic as `advance_n` + `outputs`. The arrays are borrowed for the call
+    (`sim.physics.borrow`: no reference counting in the ~40 array-taking calls of a step).
     """
+    mem = borrow(mem)
+    noise = borrow(noise)
+    v = borrow(v)
     if not (math.isfinite(c0) and math.isfinite(c1) and math.isfinite(c2) and math.isfinite(c3)):
         return ADVANCE_REFUSED
     u = mem[L.M_U]

@@ -7,7 +7,8 @@ float64 arrays with compile-time integer indices. Four vectors exist:
 - the parameters `p` (length `N_PARAM`): built once from an `Airframe` plus environment and
   wind settings (`sim.physics.params.build_params`), read-only inside the kernel;
 - the outputs `y` (length `N_OUT`): diagnostics written by one derivative evaluation
-  (forces, currents, thrusts...), used for the `VehicleState` snapshot;
+  (forces, currents, thrusts..., the first `N_DIAG` entries), used for the `VehicleState`
+  snapshot, then the scratch of the four rotor lanes the derivative solves in lockstep;
 - the view `v` (length `N_VIEW`): what sensors, HIL and the JSON face need after a step
   (state + outputs, `VehicleState`'s fields in its order), filled in place by the fast path
   (`VehicleModel.advance_fast(..., out=v)`, `VehicleModel.outputs_into(v)`).
@@ -56,7 +57,33 @@ Y_MOTOR_I = 21  # 21..24 motor winding currents, A
 Y_INDUCED_V = 25  # 25..28 rotor induced velocities, m/s
 Y_ROTOR_Q = 29  # 29..32 rotor aerodynamic torques, N m
 Y_GROUND_N = 33  # normal force from the ground, N
-N_OUT = 34
+N_DIAG = 34  # y[0:N_DIAG] are the diagnostics above; the rest is the rotor lanes' scratch
+# rotor lanes (`sim.physics.rotor_lanes`): the four rotors are solved in lockstep, so each
+# quantity below is 4 entries, rotor i at Y_L_* + i. Inputs written by the derivative:
+Y_L_W = 34  # rotor speed, rad/s
+Y_L_VX = 38  # hub velocity relative to the air, FRD, m/s
+Y_L_VY = 42
+Y_L_VZ = 46
+Y_L_NOISE = 50  # VRS fluctuation (unit-variance state)
+Y_L_GE_H = 54  # rotor disc height above the ground, m
+# solver work (mode, iterate, bracket, per-rotor constants)
+Y_L_MODE = 58
+Y_L_IT = 62  # Newton iterate: v_i (climb) or V_h (descent), m/s
+Y_L_INV = 66  # 1 / V_h iterate (descent), s/m
+Y_L_LO = 70  # bracket, m/s
+Y_L_HI = 74
+Y_L_T0 = 78  # hover thrust at this speed, N
+Y_L_VH0 = 82  # hover induced velocity at this speed, m/s
+Y_L_VC = 86  # climb speed along the thrust axis, m/s
+Y_L_VIP = 90  # in-plane air speed, m/s
+Y_L_INV_W = 94  # 1 / rotor speed, s/rad
+Y_L_VH = 98  # V_h of the solution when the solver knows it, else 0, m/s
+# outputs (thrust, torque and v_i go to Y_THRUST, Y_ROTOR_Q, Y_INDUCED_V)
+Y_L_HFX = 102  # hub force, FRD, N
+Y_L_HFY = 106
+Y_L_RMX = 110  # rolling moment magnitude k T v / w (sign: -spin, applied by the caller)
+Y_L_RMY = 114
+N_OUT = 118
 
 # ---- parameter vector p ------------------------------------------------------------------
 P_MASS = 0  # kg

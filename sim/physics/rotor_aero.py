@@ -41,9 +41,10 @@ the next step would be below the tolerance (quadratic convergence: about 2-3 ste
 Q = d w^2 (rho / rho_ref) + (T (V_c + v_i) - T_0 v_0) / w, the hover torque plus the change of
 ideal induced/climb power.
 
-Speed: this runs 16 times per RK4 sub-step (4 rotors x 4 stages). The per-rotor path
-(`rotor_loads_with` and the solvers it calls) is `inline="always"`, so numba compiles it into
-the derivative's rotor loop instead of a call per rotor returning an 8-tuple (~6 % of a step).
+Speed: this runs 16 times per RK4 sub-step (4 rotors x 4 stages). The derivative solves the
+four rotors in lockstep (`sim.physics.rotor_lanes.rotor_loads4`: one Newton step of every
+rotor per round, bit for bit these per-rotor solvers' arithmetic); `rotor_loads` /
+`rotor_loads_with` are the one-rotor reference the lanes are tested against.
 """
 
 from __future__ import annotations
@@ -162,11 +163,18 @@ def induced_velocity_ratio(x: float, mu: float) -> float:
 
 @njit(cache=True, inline="always")
 def vrs_severity(x: float, mu: float) -> float:
-    """0..1 strength of the vortex-ring state: sin^2(pi x / 2) on -2 < x < 0, faded by mu."""
+    """0..1 strength of the vortex-ring state: sin^2(pi x / 2) on -2 < x < 0, faded by mu.
+
+    The fade 1 - smoothstep(mu / MU_VRS_FADE) is taken first: where it is exactly 0 (forward
+    flight, mu >= MU_VRS_FADE) the severity is exactly 0 without the sin().
+    """
     if x >= 0.0 or x <= -2.0:
         return 0.0
+    fade = 1.0 - smoothstep(mu / MU_VRS_FADE)
+    if fade == 0.0:
+        return 0.0
     s = math.sin(0.5 * math.pi * x)
-    return s * s * (1.0 - smoothstep(mu / MU_VRS_FADE))
+    return s * s * fade
 
 
 @njit(cache=True, inline="always")

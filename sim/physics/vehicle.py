@@ -17,7 +17,8 @@ seed and the inputs whatever mix of `advance`/`advance_fast` calls drives it. A 
 
 The lockstep hot path is `advance_fast(cmd, duration_s, out=view.buf)`: the same numba call
 filling a preallocated `VehicleView` vector (no per-call array allocations). It is bit for
-bit the trajectory and numbers of `advance()` + `state()`.
+bit the trajectory and numbers of `advance()` + `state()`. Both call the kernels' compiled
+wrappers directly (`sim.physics.entry`), skipping the dispatcher's per-call type resolution.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ import numpy as np
 from sim.physics import layout as L
 from sim.physics.airframe import RHO_SEA_LEVEL_KG_M3, Airframe
 from sim.physics.dynamics import ADVANCE_NEED_NOISE, ADVANCE_OK, advance_mem, view_mem
+from sim.physics.entry import entry_point
 from sim.physics.environment import EnvironmentConfig, WindConfig
 from sim.physics.params import build_params, set_disturbance_params, set_wind_params
 from sim.physics.state import VehicleState, state_from_view_buffer
@@ -38,6 +40,10 @@ from sim.physics.view import VehicleView
 MAX_SUBSTEPS_PER_CALL = 10_000_000
 RK4_STABLE_LAMBDA_DT = 2.5  # RK4's real-axis stability limit is 2.785
 NOISE_BLOCK_ROWS = 512  # sub-steps of kernel noise drawn per generator call (7 normals each)
+# the kernels' compiled wrappers, called without the dispatcher's type resolution (see
+# sim.physics.entry): every array passed is the model's own or a validated view buffer
+_advance_mem = entry_point(advance_mem)
+_view_mem = entry_point(view_mem)
 
 
 class VehicleModel:
@@ -172,7 +178,7 @@ class VehicleModel:
         noise = self._noise_for(motor_cmd_norm) if self._fresh_noise else self._noise_block
         try:
             c0, c1, c2, c3 = motor_cmd_norm  # type: ignore[misc]
-            status = advance_mem(self._mem, noise, buf, c0, c1, c2, c3)
+            status = _advance_mem(self._mem, noise, buf, c0, c1, c2, c3)
         except (TypeError, ValueError):
             status = self._advance_checked(motor_cmd_norm, noise, buf)
         if status != ADVANCE_OK:
@@ -206,7 +212,7 @@ class VehicleModel:
         noise = self._noise_for(motor_cmd_norm) if self._fresh_noise else self._noise_block
         try:
             c0, c1, c2, c3 = motor_cmd_norm  # type: ignore[misc]
-            status = advance_mem(self._mem, noise, out, c0, c1, c2, c3)
+            status = _advance_mem(self._mem, noise, out, c0, c1, c2, c3)
         except (TypeError, ValueError):
             status = self._advance_checked(motor_cmd_norm, noise, out)
         if status != ADVANCE_OK:
@@ -215,7 +221,7 @@ class VehicleModel:
     def _advance_checked(self, motor_cmd_norm: object, noise: np.ndarray, out: np.ndarray) -> int:
         """The kernel call for a command that is not 4 plain numbers (raises if it is bad)."""
         c0, c1, c2, c3 = self._check_cmd(motor_cmd_norm).tolist()  # type: ignore[arg-type]
-        return advance_mem(self._mem, noise, out, c0, c1, c2, c3)
+        return _advance_mem(self._mem, noise, out, c0, c1, c2, c3)
 
     def _advance_again(
         self, status: int, motor_cmd_norm: object, noise: np.ndarray, out: np.ndarray
@@ -226,7 +232,7 @@ class VehicleModel:
             self._rng.standard_normal(out=self._noise_block)
             self._hdr[L.M_ROW] = 0.0
             c0, c1, c2, c3 = self._cmd.tolist()
-            if advance_mem(self._mem, noise, out, c0, c1, c2, c3) == ADVANCE_OK:
+            if _advance_mem(self._mem, noise, out, c0, c1, c2, c3) == ADVANCE_OK:
                 return
         self._check_cmd(motor_cmd_norm)  # type: ignore[arg-type]  # raises with the message
         raise ValueError(f"motor_cmd_norm must be finite, got {motor_cmd_norm!r}")
@@ -244,7 +250,7 @@ class VehicleModel:
         """
         if out is not self._fast_out:
             self._check_view_buffer(out)
-        view_mem(self._mem, out)
+        _view_mem(self._mem, out)
 
     def view(self) -> VehicleView:
         """A new `VehicleView` holding the current numbers; refill it with
@@ -286,7 +292,7 @@ class VehicleModel:
     def state(self) -> VehicleState:
         """Snapshot of the current state (with forces, currents and thrusts evaluated now)."""
         buf = np.empty(L.N_VIEW)
-        view_mem(self._mem, buf)
+        _view_mem(self._mem, buf)
         return state_from_view_buffer(buf)
 
     # ---- run-time inputs ----------------------------------------------------------------

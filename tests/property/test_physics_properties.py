@@ -107,3 +107,36 @@ def test_different_seeds_give_different_turbulence(seed):
     wa = np.array([a.advance([0] * 4, 0.01).wind_ned_m_s for _ in range(20)])
     wb = np.array([b.advance([0] * 4, 0.01).wind_ned_m_s for _ in range(20)])
     assert not np.array_equal(wa, wb)
+
+
+hub_speeds = st.floats(-40.0, 40.0, allow_nan=False)
+rotor_inputs = st.tuples(
+    st.floats(0.0, 1200.0, allow_nan=False),  # rotor speed, rad/s
+    hub_speeds,
+    hub_speeds,
+    hub_speeds,
+    st.floats(-4.0, 4.0, allow_nan=False),  # VRS fluctuation
+    st.floats(-0.1, 5.0, allow_nan=False),  # disc height above the ground, m
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(rows=st.tuples(rotor_inputs, rotor_inputs, rotor_inputs, rotor_inputs))
+def test_lockstep_rotor_solve_equals_the_one_rotor_solver_for_any_inputs(rows):
+    from sim.physics.rotor_aero import rotor_constants, rotor_loads_with
+    from sim.physics.rotor_lanes import rotor_loads4
+
+    p = FREE_MODEL.params
+    p[L.P_GE] = 1.0
+    y = np.zeros(L.N_OUT)
+    for i, row in enumerate(rows):
+        for k, index in enumerate((L.Y_L_W, L.Y_L_VX, L.Y_L_VY, L.Y_L_VZ, L.Y_L_NOISE)):
+            y[index + i] = row[k]
+        y[L.Y_L_GE_H + i] = row[5]
+    rc = rotor_constants(1.1, p)
+    rotor_loads4(y, rc, p, True, True)
+    for i, (w, vx, vy, vz, noise, ge_h) in enumerate(rows):
+        ref = rotor_loads_with(w, vx, vy, vz, rc, p, True, noise, ge_h, True, p[L.P_GE_MAX])
+        lane = (y[L.Y_THRUST + i], y[L.Y_ROTOR_Q + i], y[L.Y_L_HFX + i], y[L.Y_L_HFY + i])
+        lane += (y[L.Y_L_RMX + i], y[L.Y_L_RMY + i], y[L.Y_INDUCED_V + i])
+        assert lane == ref[:7]

@@ -8,8 +8,11 @@ for the estimator (`estimator_step`), one for the xy + z controllers of a positi
 mode (`position_stage`), and one for attitude -> rate -> mixer -> motors -> land detector ->
 hover learning (`output_stage`); the classes stay the API. Each kernel's arrays are views into
 one buffer and it is called through its compiled entry point (`kernel_entry`): per-argument
-dispatch and array unboxing were most of a call's cost. Slow checks run only when they can
-fire (battery timers idle, failsafe timeouts not reached, fence at 25 Hz, home at 1 Hz).
+dispatch and array unboxing were most of a call's cost. Slow checks run on a sim-time
+schedule where ArduCopter runs them slower than the loop: battery failsafe 10 Hz (its charge
+count still follows every current sample), fence 25 Hz, disarmed home 1 Hz; the GCS and RC
+timeouts are compared every cycle and called only when they can fire. The per-cycle records
+(NavState, Setpoints, MotorOutputs) are built positionally (frozen_build).
 Commands never raise: bad input returns DENIED/FAILED before reaching a controller.
 """
 
@@ -23,8 +26,11 @@ import numpy as np
 from fcu.core.arming import ArmingInputs, arm_failures, prearm_failures
 from fcu.core.commands import CommandResult, PilotInput, Severity
 from fcu.core.config import FcuConfig
-from fcu.core.control.altitude import AltitudeController
-from fcu.core.control.attitude import AttitudeController
+from fcu.core.control.altitude import AltitudeController, _build_altitude_status
+from fcu.core.control.attitude import ERR as ATT_ERR
+from fcu.core.control.attitude import Q_SP as ATT_Q_SP
+from fcu.core.control.attitude import RATE_SP as ATT_RATE_SP
+from fcu.core.control.attitude import AttitudeController, _build_attitude_status
 from fcu.core.control.mixer import LIM_HI as MIX_LIM_HI
 from fcu.core.control.mixer import LIM_LO as MIX_LIM_LO
 from fcu.core.control.mixer import LIM_RP as MIX_LIM_RP
@@ -33,10 +39,25 @@ from fcu.core.control.mixer import THRUST as MIX_THRUST
 from fcu.core.control.mixer import Mixer
 from fcu.core.control.motor_output import SPOOL as MOT_SPOOL
 from fcu.core.control.motor_output import MotorOutput, SpoolState
+from fcu.core.control.output_stage import O_ATT as IN_ATT
+from fcu.core.control.output_stage import O_LAND as IN_LAND
+from fcu.core.control.output_stage import O_MIX as IN_MIX
+from fcu.core.control.output_stage import O_MOT as IN_MOT
+from fcu.core.control.output_stage import O_PITCH as IN_PITCH
+from fcu.core.control.output_stage import O_ROLL as IN_ROLL
+from fcu.core.control.output_stage import O_YAW as IN_YAW
 from fcu.core.control.output_stage import output_stage, pack_inner_state
-from fcu.core.control.position import PositionController
-from fcu.core.control.rate import RateController
+from fcu.core.control.pid import PID_STATUS_INDEX, pid_status_from
+from fcu.core.control.position import PositionController, _build_position_status
+from fcu.core.control.position_stage import O_ACC as PS_ACC
+from fcu.core.control.position_stage import O_VE as PS_VE
+from fcu.core.control.position_stage import O_VEL as PS_VEL
+from fcu.core.control.position_stage import O_VN as PS_VN
+from fcu.core.control.position_stage import POSITION_STATE_SIZE
+from fcu.core.control.rate import RateController, _build_rate_status
 from fcu.core.estimator.attitude import BIAS as ATT_BIAS
+from fcu.core.estimator.estimator import O_ATT as EST_ATT
+from fcu.core.estimator.estimator import O_PF as EST_PF
 from fcu.core.estimator.estimator import Estimator
 from fcu.core.estimator.geodesy import lla_to_ne_m
 from fcu.core.estimator.position import AXIS_SIZE
@@ -59,6 +80,7 @@ from fcu.core.fence import (
 from fcu.core.frozen_build import positional_builder
 from fcu.core.geometry import Quat, Vec3
 from fcu.core.kernel_entry import entry_point
+from fcu.core.land_detector import LANDED as LAND_LANDED
 from fcu.core.land_detector import LandDetector
 from fcu.core.mission import MissionItem, MissionResult, MissionType, Plan, PlanStore
 from fcu.core.modes import MODE_CLASSES, CopterMode, FlightMode, ModeContext, Setpoints
@@ -84,6 +106,7 @@ MAX_DT_S = 0.02
 HOME_MAX_DIST_FROM_ORIGIN_M = 50_000.0  # ArduPilot's EKF_ORIGIN_MAX_DIST_M (far_from_EKF_origin)
 STATUSTEXT_QUEUE = 64
 FENCE_CHECK_PERIOD_US = 40_000  # 25 Hz, as ArduCopter's fence_check
+BATTERY_CHECK_PERIOD_US = 100_000  # 10 Hz, as ArduCopter's AP_BattMonitor::read (failsafes)
 FENCE_GIVE_UP_DISTANCE_M = 100.0
 REACHED_QUEUE = 64
 HOME_UPDATE_PERIOD_US = 1_000_000  # disarmed home follows the EKF at 1 Hz ...
@@ -91,6 +114,51 @@ HOME_UPDATE_MIN_MOVE_M = 0.5  # ... when the vehicle moved this far (no HOME_POS
 _build_motor_outputs = positional_builder(MotorOutputs)
 _output_stage = entry_point(output_stage)  # the compiled kernel, without the dispatcher
 _SPOOL_NAMES = tuple(SpoolState(i).name for i in range(len(SpoolState)))
+
+
+def _index(*parts: object) -> np.ndarray:
+    """Buffer indices for `numpy.take`: ints and (offset, indices) pairs, flattened in order."""
+    out: list[int] = []
+    for part in parts:
+        if isinstance(part, int):
+            out.append(part)
+        else:
+            offset, indices = part  # type: ignore[misc]
+            out.extend(offset + i for i in indices)
+    return np.array(out, dtype=np.intp)
+
+
+# What internals() reads from each kernel buffer, gathered in one `take`: the inner loop's
+# attitude q_sp, error, rate_sp (0..9), the roll, pitch, yaw PIDs (10, 19, 28), the mixer's
+# thrusts and limit flags (37..44), the spool state (45) and landed (46) ...
+_INNER_SNAPSHOT = _index(
+    (IN_ATT, range(ATT_Q_SP, ATT_Q_SP + 4)), (IN_ATT, range(ATT_ERR, ATT_ERR + 3)),
+    (IN_ATT, range(ATT_RATE_SP, ATT_RATE_SP + 3)), (IN_ROLL, PID_STATUS_INDEX),
+    (IN_PITCH, PID_STATUS_INDEX), (IN_YAW, PID_STATUS_INDEX),
+    (IN_MIX, range(MIX_THRUST, MIX_THRUST + 4)),
+    (IN_MIX, (MIX_LIM_RP, MIX_LIM_YAW, MIX_LIM_LO, MIX_LIM_HI)), IN_MOT + MOT_SPOOL,
+    IN_LAND + LAND_LANDED,
+)  # fmt: skip
+# ... the z velocity and acceleration PIDs, the N and E velocity PIDs (9 numbers each) ...
+_POSITION_SNAPSHOT = _index((PS_VEL, PID_STATUS_INDEX), (PS_ACC, PID_STATUS_INDEX),
+                            (PS_VN, PID_STATUS_INDEX), (PS_VE, PID_STATUS_INDEX))  # fmt: skip
+# ... and the estimator's gyro bias (FRD) and accelerometer bias (N, E, D).
+_ESTIMATOR_SNAPSHOT = _index(
+    (EST_ATT, range(ATT_BIAS, ATT_BIAS + 3)),
+    (EST_PF, (POS_B, AXIS_SIZE + POS_B, 2 * AXIS_SIZE + POS_B)),
+)  # fmt: skip
+
+
+def _plain_pid(w: list, k: int) -> dict[str, object]:
+    """A PidStatus as a plain dict (its fields in order) from the 9 numbers at w[k:k + 9]."""
+    return {"target": w[k], "actual": w[k + 1], "error": w[k + 2], "p": w[k + 3],
+            "i": w[k + 4], "d": w[k + 5], "ff": w[k + 6], "output": w[k + 7],
+            "limited": w[k + 8] != 0.0}  # fmt: skip
+
+
+def _plain_record(record: object) -> dict[str, object]:
+    """A flat dataclass record as a dict of its fields (the rarely used slow path)."""
+    return {name: getattr(record, name) for name in record.__dataclass_fields__}  # type: ignore[attr-defined]
 
 
 class Autopilot:
@@ -125,11 +193,13 @@ class Autopilot:
         self._rally_key: tuple | None = None
         self._origin_seen: tuple | None = None  # (origin, home, plan revisions) last handled
         self._next_fence_us = 0
+        self._next_battery_us = 0
+        self._batt_dt_s = 0.0  # time since the battery failsafe last ran
+        self._charge_dt_s = 0.0  # ... and since the charge was last counted
         self._reached: deque[int] = deque(maxlen=REACHED_QUEUE)
         self._declination_done = False
         self.armed = False
         self._time_us: int | None = None
-        self._steps = 0
         self._statustext: deque[tuple[int, str]] = deque(maxlen=STATUSTEXT_QUEUE)
         self._home: HomePosition | None = None
         self._home_lla_pending: tuple[float, float, float] | None = None
@@ -187,18 +257,20 @@ class Autopilot:
     # ------------------------------------------------------------------------------------------
     def step(self, frame: SensorFrame) -> MotorOutputs:
         """Run one control cycle on a sensor frame; returns the motor commands."""
-        if not isinstance(frame, SensorFrame) or not isinstance(frame.time_us, int):
+        if type(frame) is not SensorFrame and not isinstance(frame, SensorFrame):
             return self._outputs
         t = frame.time_us
-        if self._time_us is None:
+        if type(t) is not int and not isinstance(t, int):
+            return self._outputs
+        last_t = self._time_us
+        if last_t is None:
             dt = DEFAULT_DT_S
         else:
-            if t <= self._time_us:
+            if t <= last_t:
                 return self._outputs  # duplicate or out-of-order frame: ignore
-            dt = (t - self._time_us) * 1e-6
+            dt = (t - last_t) * 1e-6
             dt = MIN_DT_S if dt < MIN_DT_S else MAX_DT_S if dt > MAX_DT_S else dt
         self._time_us = t
-        self._steps += 1
         cfg = self.cfg
         est = self.estimator
         nav = est.update(frame, dt)
@@ -210,6 +282,11 @@ class Autopilot:
             self._mag_seen_us = t
         if frame.battery is not None:
             b = frame.battery
+            if self._charge_dt_s != 0.0 and cfg.batt_monitor > 0:
+                # the charge the last sample's current drew since the last check (the 10 Hz
+                # failsafe check would otherwise count it at the new current)
+                self.battery.count_charge(self._charge_dt_s)
+            self._charge_dt_s = 0.0
             self.battery.sample(b.voltage_v, b.current_a, b.remaining_pct)
             if self.battery.voltage_v is not None:
                 self.motors.update_battery(self.battery.voltage_v, dt)
@@ -217,14 +294,15 @@ class Autopilot:
         origin = est._origin
         if home is not None and home.pos_ned_m is None and origin:
             home = self._home = self._make_home(home.lat_deg, home.lon_deg, home.alt_amsl_m)
-        if not self.armed and not self._home_locked and t >= self._next_home_update_us:
+        armed = self.armed
+        if not armed and not self._home_locked and t >= self._next_home_update_us:
             self._update_home_disarmed(t)
             home = self._home
-        landed_now = self.land_detector.landed
+        landed_now = bool(self.land_detector.d[LAND_LANDED])  # LandDetector.landed, inlined
         ctx = self.ctx
         ctx.nav = nav
         ctx.time_us = t
-        ctx.armed = self.armed
+        ctx.armed = armed
         ctx.landed = landed_now
         ctx.tilt_cos = est.tilt_cos
         ctx.pilot = self._pilot
@@ -237,13 +315,32 @@ class Autopilot:
                 or seen[2] != self.plans.serial
             ):  # fmt: skip
                 self._on_origin(origin)
-        if self.armed and not landed_now:
+        if armed and not landed_now:
             ctx.auto_armed = True
-        self._run_failsafes(t, dt)
+        # failsafes: the battery at 10 Hz (ArduCopter's AP_BattMonitor::read), the GCS and RC
+        # timeouts every cycle but only called when they can fire (see _run_failsafes)
+        self._batt_dt_s += dt
+        self._charge_dt_s += dt
+        if t >= self._next_battery_us:
+            self._next_battery_us = t + BATTERY_CHECK_PERIOD_US
+            self._run_failsafes(t, dt)
+        else:
+            gcs = self.gcs_failsafe
+            last = gcs.last_heartbeat_us
+            rc = self.rc_failsafe
+            last_rc = rc.last_input_us
+            if (
+                last is not None and not gcs.active and (t - last) * 1e-6 > cfg.fs_gcs_timeout_s
+            ) or (
+                last_rc is not None and not rc.active
+                and (t - last_rc) * 1e-6 > cfg.rc_override_time_s
+            ):  # fmt: skip
+                self._run_failsafes(t, dt, battery=False)
         if t >= self._next_fence_us:
             self._next_fence_us = t + FENCE_CHECK_PERIOD_US
             self._check_fence(t)
-        sp = self._mode.run(dt)
+        mode = self._mode
+        sp = mode.run(dt)
         self._sp = sp
         if ctx.events:
             self._handle_mode_events()
@@ -252,8 +349,6 @@ class Autopilot:
             ctx.disarm_requested = None
         # --- attitude -> rate -> mixer -> motors: one numba call ---
         armed = self.armed
-        q = nav.q_wxyz
-        w = nav.omega_frd_rad_s
         flying = armed and sp.spool_up
         q_sp = sp.q_sp
         if q_sp is None:
@@ -262,10 +357,11 @@ class Autopilot:
             use_euler = False
             d0, d1, d2, d3 = q_sp
         relax = not flying or ctx.landed
+        manual = mode.has_manual_throttle
         # throttle-mix (AC_AttitudeControl_Multi): how far attitude may lift the collective
         if relax:
             mix_want = cfg.thr_mix_min
-        elif self._mode.has_manual_throttle:
+        elif manual:
             mix_want = cfg.thr_mix_man
         else:
             mix_want = cfg.thr_mix_max
@@ -276,23 +372,23 @@ class Autopilot:
             thr_mix = self._thr_mix = max(mix_want, thr_mix - 0.5 * dt)
         if self.mixer.m is not self._inner_mix:  # a new Mixer (FRAME_TYPE): pack it in
             self._inner = self._pack_inner()
+        q = nav.q_wxyz
+        w = nav.omega_frd_rad_s
         acc = nav.accel_ned_m_s2
-        vel_d = nav.vel_ned_m_s[2]
         alt_ctl = self.alt_ctl
-        alt_g = alt_ctl.gains
+        alt_g = alt_ctl._g
         # hover learning (AltitudeController.learn_hover) runs in the kernel, after the motors
-        learn = armed and alt_g.hover_learn and not self._mode.has_manual_throttle
+        learn = armed and alt_g.hover_learn and not manual
         c0, c1, c2, c3, lim_lo, lim_hi, _spool, landed_f, alt_ctl.throttle_hover = _output_stage(
             self._inner, q[0], q[1], q[2], q[3], use_euler, d0, d1, d2, d3, sp.yaw_rate_rad_s,
             w[0], w[1], w[2], dt, sp.throttle, armed, flying, relax, alt_ctl.throttle_hover,
-            acc[0], acc[1], acc[2], vel_d, thr_mix, learn, ctx.tilt_cos, alt_g.thr_hover_min,
-            alt_g.thr_hover_max,
+            acc[0], acc[1], acc[2], nav.vel_ned_m_s[2], thr_mix, learn, ctx.tilt_cos,
+            alt_g.thr_hover_min, alt_g.thr_hover_max,
         )  # fmt: skip
         ctx.limit_lower = lim_lo != 0.0
         ctx.limit_upper = lim_hi != 0.0
-        landed = landed_f != 0.0
-        if armed and cfg.disarm_delay_s > 0.0 and landed:
-            self._auto_disarm(dt, landed)
+        if armed and landed_f != 0.0 and cfg.disarm_delay_s > 0.0:
+            self._auto_disarm(dt, True)
         else:  # what _auto_disarm does when disarmed, disabled or in the air (never idle)
             self._disarm_timer_s = 0.0
         out = self._outputs = _build_motor_outputs((c0, c1, c2, c3), self.armed)
@@ -342,18 +438,25 @@ class Autopilot:
         if self._disarm_timer_s >= self.cfg.disarm_delay_s:
             self._do_disarm("auto-disarm")
 
-    def _run_failsafes(self, t: int, dt: float) -> None:
+    def _run_failsafes(self, t: int, dt: float, *, battery: bool = True) -> None:
+        """The battery failsafe over the time since its last check (`battery`; `step` runs it
+        at 10 Hz), then the GCS and RC timeouts (`step` calls in between only when one of
+        them can fire)."""
         cfg = self.cfg
-        if cfg.batt_monitor > 0 and not self.battery.steady(
-            dt, cfg.batt_low_volt_v, cfg.batt_crt_volt_v, cfg.batt_low_timer_s
-        ):
-            ev = self.battery.update(
-                dt, low_v=cfg.batt_low_volt_v, crit_v=cfg.batt_crt_volt_v,
-                timer_s=cfg.batt_low_timer_s, low_act=cfg.batt_fs_low_act,
-                crit_act=cfg.batt_fs_crt_act,
-            )  # fmt: skip
-            if ev is not None:
-                self._handle_failsafe(ev)
+        if battery:
+            batt_dt, charge_dt = self._batt_dt_s, self._charge_dt_s
+            self._batt_dt_s = self._charge_dt_s = 0.0
+            if cfg.batt_monitor > 0 and not self.battery.steady(
+                batt_dt, cfg.batt_low_volt_v, cfg.batt_crt_volt_v, cfg.batt_low_timer_s,
+                charge_dt_s=charge_dt,
+            ):  # fmt: skip
+                ev = self.battery.update(
+                    batt_dt, low_v=cfg.batt_low_volt_v, crit_v=cfg.batt_crt_volt_v,
+                    timer_s=cfg.batt_low_timer_s, low_act=cfg.batt_fs_low_act,
+                    crit_act=cfg.batt_fs_crt_act, charge_dt_s=charge_dt,
+                )  # fmt: skip
+                if ev is not None:
+                    self._handle_failsafe(ev)
         gcs = self.gcs_failsafe
         last = gcs.last_heartbeat_us
         # update() can only fire without an active failsafe, after a first heartbeat, timed out
@@ -1014,42 +1117,173 @@ class Autopilot:
         self._statustext.clear()
         return out
 
+    def _snapshot_numbers(self) -> tuple[list, list | None, list]:
+        """The numbers internals() reads, gathered from each kernel buffer with one `take` and
+        `tolist` (layouts `_INNER_SNAPSHOT`, `_POSITION_SNAPSHOT` (None before the xy + z
+        kernel first ran: then the controllers' own arrays hold them), `_ESTIMATOR_SNAPSHOT`)."""
+        if self.mixer.m is not self._inner_mix:  # a new Mixer (FRAME_TYPE): pack it in
+            self._inner = self._pack_inner()
+        st = self.pos_ctl._garr.base
+        w = None
+        if st is not None and st is self.alt_ctl._garr.base and len(st) == POSITION_STATE_SIZE:
+            w = st.take(_POSITION_SNAPSHOT).tolist()
+        return (self._inner.take(_INNER_SNAPSHOT).tolist(), w,
+                self.estimator._state.take(_ESTIMATOR_SNAPSHOT).tolist())  # fmt: skip
+
     def internals(self) -> dict[str, object]:
         """Controller setpoints and terms, mixer outputs, estimator state — for the logs.
 
-        Taken at 50 Hz by the recorder: the status records are read from the controllers'
-        state arrays (one `tolist` each) and built without dataclass __init__ (frozen_build).
+        Taken at 50 Hz by the recorder: the numbers are gathered from the kernel buffers in
+        one pass (`_snapshot_numbers`) and the records built positionally (frozen_build): the
+        same records the controllers' `status()` give.
         """
         est = self.estimator
-        att = self.att_ctl.status()
-        m = self.mixer.m.tolist()
-        pf = est.position.f.tolist()
-        gb = est.attitude.a.tolist()
+        v, w, e = self._snapshot_numbers()
+        att = _build_attitude_status((v[0], v[1], v[2], v[3]), (v[4], v[5], v[6]),
+                                     (v[7], v[8], v[9]))  # fmt: skip
+        rate = _build_rate_status(pid_status_from(v, 10), pid_status_from(v, 19),
+                                  pid_status_from(v, 28))  # fmt: skip
         alt = self.alt_ctl
+        pos = self.pos_ctl
+        if w is not None:
+            alt_status = _build_altitude_status(
+                alt.pos_sp_d_m, alt._vel_sp, alt._accel_sp, alt.throttle, alt.throttle_hover,
+                pid_status_from(w, 0), pid_status_from(w, 9),
+            )  # fmt: skip
+            pos_status = _build_position_status(
+                pos.pos_sp_ne_m, pos._vel_sp, pos._accel_sp, pos._roll, pos._pitch,
+                pid_status_from(w, 18), pid_status_from(w, 27),
+            )  # fmt: skip
+        else:
+            alt_status = alt.status()
+            pos_status = pos.status()
         return {
             "time_us": self._time_us,
             "mode": self._mode.name,
             "armed": self.armed,
-            "landed": self.land_detector.landed,
+            "landed": v[46] != 0.0,
             "setpoints": self._sp,
             "q_sp": att.q_sp,
             "rate_sp_frd_rad_s": att.rate_sp_frd_rad_s,
-            "rate": self.rate_ctl.status(),
+            "rate": rate,
             "attitude": att,
-            "altitude": alt.status(),
-            "position": self.pos_ctl.status(),
+            "altitude": alt_status,
+            "position": pos_status,
             "mixer": {
-                "thrust_norm": tuple(m[MIX_THRUST : MIX_THRUST + 4]),
-                "limit_roll_pitch": m[MIX_LIM_RP] != 0.0,
-                "limit_yaw": m[MIX_LIM_YAW] != 0.0,
-                "limit_throttle_lower": m[MIX_LIM_LO] != 0.0,
-                "limit_throttle_upper": m[MIX_LIM_HI] != 0.0,
+                "thrust_norm": (v[37], v[38], v[39], v[40]),
+                "limit_roll_pitch": v[41] != 0.0,
+                "limit_yaw": v[42] != 0.0,
+                "limit_throttle_lower": v[43] != 0.0,
+                "limit_throttle_upper": v[44] != 0.0,
             },
             "motor_cmd_norm": self._outputs.motor_cmd_norm,
-            "spool_state": _SPOOL_NAMES[int(self.motors.o[MOT_SPOOL])],
+            "spool_state": _SPOOL_NAMES[int(v[45])],
             "throttle_hover": alt.throttle_hover,
             "nav": est.state,
-            "gyro_bias_frd_rad_s": (gb[ATT_BIAS], gb[ATT_BIAS + 1], gb[ATT_BIAS + 2]),
-            "accel_bias_ned_m_s2": (pf[POS_B], pf[AXIS_SIZE + POS_B], pf[2 * AXIS_SIZE + POS_B]),
+            "gyro_bias_frd_rad_s": (e[0], e[1], e[2]),
+            "accel_bias_ned_m_s2": (e[3], e[4], e[5]),
+            "ekf_origin": est.origin,
+        }
+
+    def internals_plain(self) -> dict[str, object]:
+        """internals() with every record as a plain dict (str keys, floats, bools, tuples,
+        None; nested records nested dicts), keys in the records' field order.
+
+        For the recorder: `orjson.dumps` of each value gives the same bytes as of the
+        internals() value (orjson writes a dataclass as such a dict), about 3x faster.
+        """
+        est = self.estimator
+        v, w, e = self._snapshot_numbers()
+        alt = self.alt_ctl
+        pos = self.pos_ctl
+        if w is not None:
+            vel_pid, acc_pid = _plain_pid(w, 0), _plain_pid(w, 9)
+            vn_pid, ve_pid = _plain_pid(w, 18), _plain_pid(w, 27)
+        else:
+            vel_pid, acc_pid = _plain_record(alt._vel_pid.status()), _plain_record(
+                alt._accel_pid.status())  # fmt: skip
+            vn_pid, ve_pid = _plain_record(pos._vn_pid.status()), _plain_record(
+                pos._ve_pid.status())  # fmt: skip
+        q_sp = (v[0], v[1], v[2], v[3])
+        rate_sp = (v[7], v[8], v[9])
+        sp = self._sp
+        nav = est.state
+        h = nav.health
+        return {
+            "time_us": self._time_us,
+            "mode": self._mode.name,
+            "armed": self.armed,
+            "landed": v[46] != 0.0,
+            "setpoints": {
+                "roll_rad": sp.roll_rad,
+                "pitch_rad": sp.pitch_rad,
+                "yaw_rad": sp.yaw_rad,
+                "yaw_rate_rad_s": sp.yaw_rate_rad_s,
+                "throttle": sp.throttle,
+                "spool_up": sp.spool_up,
+                "q_sp": sp.q_sp,
+            },
+            "q_sp": q_sp,
+            "rate_sp_frd_rad_s": rate_sp,
+            "rate": {
+                "roll": _plain_pid(v, 10),
+                "pitch": _plain_pid(v, 19),
+                "yaw": _plain_pid(v, 28),
+            },
+            "attitude": {
+                "q_sp": q_sp,
+                "error_frd_rad": (v[4], v[5], v[6]),
+                "rate_sp_frd_rad_s": rate_sp,
+            },
+            "altitude": {
+                "pos_sp_d_m": alt.pos_sp_d_m,
+                "vel_sp_d_m_s": alt._vel_sp,
+                "accel_sp_d_m_s2": alt._accel_sp,
+                "throttle": alt.throttle,
+                "throttle_hover": alt.throttle_hover,
+                "vel": vel_pid,
+                "accel": acc_pid,
+            },
+            "position": {
+                "pos_sp_ned_m": pos.pos_sp_ne_m,
+                "vel_sp_ned_m_s": pos._vel_sp,
+                "accel_sp_ned_m_s2": pos._accel_sp,
+                "roll_sp_rad": pos._roll,
+                "pitch_sp_rad": pos._pitch,
+                "vel_n": vn_pid,
+                "vel_e": ve_pid,
+            },
+            "mixer": {
+                "thrust_norm": (v[37], v[38], v[39], v[40]),
+                "limit_roll_pitch": v[41] != 0.0,
+                "limit_yaw": v[42] != 0.0,
+                "limit_throttle_lower": v[43] != 0.0,
+                "limit_throttle_upper": v[44] != 0.0,
+            },
+            "motor_cmd_norm": self._outputs.motor_cmd_norm,
+            "spool_state": _SPOOL_NAMES[int(v[45])],
+            "throttle_hover": alt.throttle_hover,
+            "nav": {
+                "time_us": nav.time_us,
+                "q_wxyz": nav.q_wxyz,
+                "euler_rad": nav.euler_rad,
+                "omega_frd_rad_s": nav.omega_frd_rad_s,
+                "pos_ned_m": nav.pos_ned_m,
+                "vel_ned_m_s": nav.vel_ned_m_s,
+                "accel_ned_m_s2": nav.accel_ned_m_s2,
+                "lat_deg": nav.lat_deg,
+                "lon_deg": nav.lon_deg,
+                "alt_amsl_m": nav.alt_amsl_m,
+                "origin_set": nav.origin_set,
+                "health": {
+                    "attitude_ok": h.attitude_ok,
+                    "horiz_pos_ok": h.horiz_pos_ok,
+                    "vert_ok": h.vert_ok,
+                    "gps_ok": h.gps_ok,
+                    "mag_ok": h.mag_ok,
+                },
+            },
+            "gyro_bias_frd_rad_s": (e[0], e[1], e[2]),
+            "accel_bias_ned_m_s2": (e[3], e[4], e[5]),
             "ekf_origin": est.origin,
         }

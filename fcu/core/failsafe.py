@@ -82,25 +82,34 @@ class BatteryMonitor:
         if math.isfinite(remaining_pct):
             self.remaining_pct = remaining_pct
 
-    def steady(self, dt_s: float, low_v: float, crit_v: float, timer_s: float) -> bool:
-        """The per-cycle fast path of `update`: when the voltage is above both levels with the
-        timers idle (or unknown), all `update` would do is count the charge; do that and return
-        True. Otherwise change nothing and return False (call `update`)."""
+    def count_charge(self, dt_s: float) -> None:
+        """Add the charge drawn at the present current over `dt_s` to consumed_mah (what
+        `update` does first; the Autopilot calls it before a new current sample replaces the
+        one that flowed since its last check, and passes `charge_dt_s=0` there)."""
+        self.consumed_mah += self.current_a * dt_s / 3.6
+
+    def steady(self, dt_s: float, low_v: float, crit_v: float, timer_s: float, *,
+               charge_dt_s: float | None = None) -> bool:  # fmt: skip
+        """The fast path of `update`: when the voltage is above both levels with the timers
+        idle (or unknown), all `update` would do is count the charge (over `charge_dt_s`,
+        default `dt_s`); do that and return True. Otherwise change nothing and return False
+        (call `update`)."""
         v = self.voltage_v
         if v is not None and (
             self._low_s != 0.0 or self._crit_s != 0.0 or timer_s <= 0.0
             or (low_v > 0.0 and v < low_v) or (crit_v > 0.0 and v < crit_v)
         ):  # fmt: skip
             return False
-        self.consumed_mah += self.current_a * dt_s / 3.6
+        self.consumed_mah += self.current_a * (dt_s if charge_dt_s is None else charge_dt_s) / 3.6
         return True
 
     def update(
         self, dt_s: float, *, low_v: float, crit_v: float, timer_s: float,
-        low_act: int, crit_act: int,
+        low_act: int, crit_act: int, charge_dt_s: float | None = None,
     ) -> FailsafeEvent | None:  # fmt: skip
-        """Advance timers; returns an event on the step a level is entered."""
-        self.consumed_mah += self.current_a * dt_s / 3.6
+        """Advance timers by `dt_s` (and the charge by `charge_dt_s`, default `dt_s`); returns
+        an event on the step a level is entered."""
+        self.consumed_mah += self.current_a * (dt_s if charge_dt_s is None else charge_dt_s) / 3.6
         v = self.voltage_v
         if v is None:
             return None

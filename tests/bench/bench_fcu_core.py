@@ -1,12 +1,13 @@
 """Cost of Autopilot.step in CPython (GUIDED hover and an AUTO leg on the sim, sensors included),
-of Autopilot.internals() (the recorder's 50 Hz snapshot), of the in-process harness's frame
-building, and the in-process Loop's real-time factor (sim s per CPU s of this process).
+of Autopilot.internals() / internals_plain() (the recorder's 50 Hz snapshot, and its JSON),
+of the in-process harness's frame building, and the in-process Loop's real-time factor (sim s
+per CPU s of this process).
 
-Issue 3 target: Autopilot.step <= 12 µs in GUIDED hover and on an AUTO leg, internals() <= 8 µs.
-The breakdown test times each stage of a step (estimator kernel + NavState, failsafes, flight
-mode incl. the fused xy + z controller kernel, the inner-loop kernel: attitude -> rate ->
-mixer -> motors -> land detector, and the rest of `step`) in GUIDED, AUTO, LOITER, STABILIZE
-and LAND.
+Issue 3 target: Autopilot.step <= 11 µs in GUIDED hover and on an AUTO leg, internals() <= 6 µs.
+The breakdown test times each stage of a step (estimator kernel + NavState, failsafes (the
+battery at 10 Hz, GCS/RC only when they can fire), flight mode incl. the fused xy + z
+controller kernel, the inner-loop kernel: attitude -> rate -> mixer -> motors -> land detector,
+and the rest of `step`) in GUIDED, AUTO, LOITER, STABILIZE and LAND.
 """
 
 import time
@@ -123,9 +124,10 @@ def _fly_to(kind: str):
 
 
 def _stage_breakdown(loop, frames: list) -> tuple[float, dict[str, float]]:
-    """µs per step: total CPU time without timers (best of REPEATS), and the median per call
-    of each stage with perf_counter timers on (medians shrug off preemption by the other
-    processes sharing the machine); "rest" is the median step minus the stages' medians."""
+    """µs per step: total CPU time without timers (best of REPEATS), and per stage the median
+    per call with perf_counter timers on (medians shrug off preemption by the other processes
+    sharing the machine) times its calls per step (a stage that runs only some cycles, such as
+    the 10 Hz battery check, counts that share); "rest" is the median step minus the stages."""
     import statistics
 
     import fcu.core.autopilot as autopilot_module
@@ -173,7 +175,8 @@ def _stage_breakdown(loop, frames: list) -> tuple[float, dict[str, float]]:
                 setattr(obj, name, fn)
             else:
                 delattr(obj, name)
-    med = {k: statistics.median(v) * 1e6 for k, v in calls.items() if v}
+    steps = len(calls["step"])
+    med = {k: statistics.median(v) * 1e6 * len(v) / steps for k, v in calls.items() if v}
     step_us = med.pop("step")
     top = [k for k in med if not k.startswith("  ")]
     med["rest of step (bookkeeping)"] = step_us - sum(med[k] for k in top)
@@ -188,8 +191,8 @@ def test_autopilot_step_breakdown_per_mode():
         frames = _capture(loop, 3.0)
         assert loop.ap.armed and loop.alt_m > 2.0  # really flying in that mode
         rows.append((kind, loop.ap.mode.name, *_stage_breakdown(loop, frames)))
-    print(f"\nAutopilot.step per mode: µs per call, CPU time, best of {REPEATS} (target <= 12 µs);"
-          " stages: median µs per call with timers on")  # fmt: skip
+    print(f"\nAutopilot.step per mode: µs per call, CPU time, best of {REPEATS} (target <= 11 µs);"
+          " stages: median µs per call x calls per step, timers on")  # fmt: skip
     for kind, name, total, parts in rows:
         print(f"{kind:<10} ({name}) {total:6.1f} µs per step")
         for key, us in parts.items():
@@ -216,18 +219,38 @@ def test_in_process_loop_real_time_factor_in_hover():
 
 
 def test_internals_snapshot_cost_in_hover():
-    """Autopilot.internals(): what the recorder takes at 50 Hz (INTERNALS_PERIOD_US)."""
+    """Autopilot.internals() and internals_plain(): what the recorder takes at 50 Hz
+    (INTERNALS_PERIOD_US), and the snapshot plus orjson of each topic as the recorder makes
+    them (fcu.app's topic split, one dumps per topic)."""
+    import orjson
+
+    from fcu.app import _internals_topics
+
     loop = _fly_to("guided")
     ap = loop.ap
-    best = float("inf")
+
+    def dumps(snapshot):
+        return [orjson.dumps(v) for v in _internals_topics(snapshot).values()]
+
+    cases = {
+        "internals()": ap.internals,
+        "internals_plain()": ap.internals_plain,
+        "internals() + orjson": lambda: dumps(ap.internals()),
+        "internals_plain() + orjson": lambda: dumps(ap.internals_plain()),
+    }
+    best = dict.fromkeys(cases, float("inf"))
     for _ in range(REPEATS):
-        t0 = time.process_time()
-        for _ in range(500):
-            ap.internals()
-        best = min(best, (time.process_time() - t0) / 500 * 1e6)
-    print(f"\nAutopilot.internals(): {best:.1f} µs per call, CPU time, best of {REPEATS} "
-          "(target <= 8 µs)")  # fmt: skip
+        for name, fn in cases.items():  # interleaved
+            t0 = time.process_time()
+            for _ in range(500):
+                fn()
+            best[name] = min(best[name], (time.process_time() - t0) / 500 * 1e6)
+    print(f"\nAutopilot snapshot, µs per call, CPU time, best of {REPEATS} "
+          "(target internals() <= 6 µs):")  # fmt: skip
+    for name, us in best.items():
+        print(f"  {name:<28}{us:6.1f}")
     assert ap.internals()["rate"].roll.output == ap.rate_ctl.status().roll.output
+    assert dumps(ap.internals()) == dumps(ap.internals_plain())
 
 
 def test_harness_frame_building_cost_in_hover():

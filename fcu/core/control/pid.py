@@ -135,9 +135,27 @@ _build_pid_status = positional_builder(PidStatus)
 def pid_status(s: np.ndarray) -> PidStatus:
     """PidStatus of the PID stored in `s` (one `tolist`, no dataclass __init__: the 50 Hz
     internals snapshot builds seven of these)."""
-    v = s.tolist()
-    return _build_pid_status(v[TARGET_FILT], v[MEAS], v[ERR_FILT], v[P_TERM], v[INTEGRAL],
-                             v[D_TERM], v[FF_TERM], v[LAST_OUTPUT], v[LIMITED] != 0.0)  # fmt: skip
+    return pid_status_at(s.tolist(), 0)
+
+
+#: The PidStatus fields' indices in a PID state array, in field order: a buffer gathered with
+#: these (`numpy.take`) holds a PidStatus in 9 consecutive numbers (`pid_status_from`).
+PID_STATUS_INDEX = (TARGET_FILT, MEAS, ERR_FILT, P_TERM, INTEGRAL, D_TERM, FF_TERM, LAST_OUTPUT,
+                    LIMITED)  # fmt: skip
+
+
+def pid_status_from(w: list, k: int) -> PidStatus:
+    """PidStatus from the 9 numbers at `w[k:k + 9]` (gathered with PID_STATUS_INDEX)."""
+    return _build_pid_status(w[k], w[k + 1], w[k + 2], w[k + 3], w[k + 4], w[k + 5], w[k + 6],
+                             w[k + 7], w[k + 8] != 0.0)  # fmt: skip
+
+
+def pid_status_at(v: list, o: int) -> PidStatus:
+    """PidStatus of the PID whose state starts at index `o` of `v` (a `tolist` of a buffer
+    holding several: the internals snapshot reads each kernel buffer once)."""
+    return _build_pid_status(v[o + TARGET_FILT], v[o + MEAS], v[o + ERR_FILT], v[o + P_TERM],
+                             v[o + INTEGRAL], v[o + D_TERM], v[o + FF_TERM], v[o + LAST_OUTPUT],
+                             v[o + LIMITED] != 0.0)  # fmt: skip
 
 
 def _gain_property(index: int, doc: str, *, drops_alphas: bool = False) -> property:

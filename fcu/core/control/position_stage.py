@@ -81,7 +81,7 @@ _position_altitude_step = entry_point(position_altitude_step)  # without the dis
 
 def run_position_altitude(pos_ctl: PositionController, alt_ctl: AltitudeController,
                           pos_ned_m: tuple, vel_ned_m_s: tuple, accel_ned_m_s2: tuple,
-                          yaw_rad: float, tilt_cos: float, dt_s: float, *, limit_lower: bool,
+                          yaw_rad: float, tilt_cos: float, dt_s: float, limit_lower: bool,
                           limit_upper: bool) -> tuple[float, float, float]:  # fmt: skip
     """`pos_ctl.update(...)` then `alt_ctl.update(...)` in one kernel call; returns
     (roll_sp rad, pitch_sp rad, collective throttle 0..1) and leaves both controllers in the
@@ -91,13 +91,15 @@ def run_position_altitude(pos_ctl: PositionController, alt_ctl: AltitudeControll
     if st is None or st is not alt_ctl._garr.base or len(st) != POSITION_STATE_SIZE:
         st = pack_position_state(pos_ctl, alt_ctl)
     sp, ff, ffa = pos_ctl.pos_sp_ne_m, pos_ctl.vel_ff_ne, pos_ctl.accel_ff_ne
+    sp_n, sp_e = sp
+    pn, pe, pd = pos_ned_m
+    vn, ve, vd = vel_ned_m_s
     sn, se, vn, ve, an, ae, roll, pitch, vd, ad, thr = _position_altitude_step(
-        st, sp[0], sp[1], ff[0], ff[1], ffa[0], ffa[1], pos_ned_m[0], pos_ned_m[1],
-        vel_ned_m_s[0], vel_ned_m_s[1], yaw_rad, limit_upper, alt_ctl.pos_sp_d_m,
-        alt_ctl.vel_ff_d, alt_ctl.accel_ff_d, alt_ctl.throttle_hover, pos_ned_m[2],
-        vel_ned_m_s[2], accel_ned_m_s2[2], tilt_cos, dt_s, limit_lower or limit_upper,
+        st, sp_n, sp_e, ff[0], ff[1], ffa[0], ffa[1], pn, pe, vn, ve, yaw_rad, limit_upper,
+        alt_ctl.pos_sp_d_m, alt_ctl.vel_ff_d, alt_ctl.accel_ff_d, alt_ctl.throttle_hover, pd,
+        vd, accel_ned_m_s2[2], tilt_cos, dt_s, limit_lower or limit_upper,
     )  # fmt: skip
-    if sn != sp[0] or se != sp[1]:
+    if sn != sp_n or se != sp_e:
         pos_ctl.pos_sp_ne_m = (sn, se)
     pos_ctl._vel_sp = (vn, ve)
     pos_ctl._accel_sp = (an, ae)

@@ -21,7 +21,7 @@ from fcu.core.estimator import attitude as att_layout
 from fcu.core.estimator import position as pos_layout
 from fcu.core.estimator.attitude import AttitudeFilter, attitude_filter_step
 from fcu.core.estimator.geodesy import lla_to_ne_m, ne_m_to_lla, pressure_to_altitude_m
-from fcu.core.estimator.navstate import NavHealth, NavState, make_nav_state
+from fcu.core.estimator.navstate import NavHealth, NavState
 from fcu.core.estimator.position import (
     AXIS_SIZE,
     PositionFilter,
@@ -29,6 +29,7 @@ from fcu.core.estimator.position import (
     filter_fuse,
     filter_predict,
 )
+from fcu.core.frozen_build import positional_builder
 from fcu.core.geometry import (
     GRAVITY_M_S2,
     Vec3,
@@ -52,7 +53,11 @@ HORIZ_POS_MAX_STD_M = 5.0
 GYRO, ACCEL, GYRO_FILT, GPS_ACCEL, GYRO_HZ, ORIGIN_SET, LAT0, LON0, ALT0, ACCEL_NED = (
     0, 3, 6, 9, 12, 13, 14, 15, 16, 17,
 )  # fmt: skip
-EST_SIZE = 20
+# when each sensor was last used (sim µs, as float64: exact below 2**53) and whether the
+# barometer height reference is set: the kernel computes the health flags from them
+LAST_IMU, LAST_MAG, LAST_BARO, LAST_GPS_GOOD, LAST_GPS_FUSED, BARO_REF_SET = range(20, 26)
+EST_SIZE = 26
+NEVER_US = -1e12  # "long ago" for the LAST_* times
 # One buffer holds the attitude filter's, the position filter's and the Estimator's own arrays
 # (views into it), so the 400 Hz kernel takes one state array (each array argument costs the
 # call ~0.15 µs to unbox) plus the position history ring.
@@ -64,19 +69,46 @@ HORIZ_POS_MAX_VAR_M2 = HORIZ_POS_MAX_STD_M**2
 # Health flags are a handful of bools: one shared NavHealth per combination, none built per
 # step, indexed by the flags as bits (attitude 1, horiz 2, vert 4, gps 8, mag 16).
 _HEALTH = tuple(NavHealth(*reversed(bits)) for bits in product((False, True), repeat=5))
+_HEALTH_OF_BITS = {float(bits): health for bits, health in enumerate(_HEALTH)}  # kernel's float
 _ne_m_to_lla = njit(cache=True)(ne_m_to_lla)
 _A_Q, _A_BIAS, _A_INIT, _A_AGE = att_layout.Q, att_layout.BIAS, att_layout.INIT, att_layout.AGE
 _P, _V, _B, _P00 = pos_layout.P, pos_layout.V, pos_layout.B, pos_layout.P00
 
 
 @njit(cache=True)
-def estimator_outputs(att: np.ndarray, pf: np.ndarray, s: np.ndarray, time_us: float,
-                      imu_used: float, field_used: float) -> tuple:  # fmt: skip
+def health_bits(att: np.ndarray, n_p00: float, e_p00: float, s: np.ndarray,
+                time_us: float) -> float:  # fmt: skip
+    """The estimator health flags as bits (attitude 1, horiz 2, vert 4, gps 8, mag 16; see
+    `_HEALTH`) at `time_us` from the LAST_* sensor times, the attitude filter's settling and
+    the N/E position variances (m², already propagated to `time_us`)."""
+    imu_ok = time_us - s[LAST_IMU] <= SENSOR_TIMEOUT_US
+    horiz_ok = (
+        imu_ok and s[ORIGIN_SET] != 0.0 and time_us - s[LAST_GPS_FUSED] <= GPS_TIMEOUT_US
+        and n_p00 < HORIZ_POS_MAX_VAR_M2 and e_p00 < HORIZ_POS_MAX_VAR_M2
+    )  # fmt: skip
+    bits = 0.0
+    if imu_ok:
+        if att[_A_INIT] != 0.0 and att[_A_AGE] >= ATTITUDE_SETTLE_S:
+            bits = 1.0
+        if horiz_ok:
+            bits += 2.0
+        if s[BARO_REF_SET] != 0.0 and (
+            horiz_ok or time_us - s[LAST_BARO] <= SENSOR_TIMEOUT_US
+        ):  # fmt: skip
+            bits += 4.0
+    if time_us - s[LAST_GPS_GOOD] <= GPS_TIMEOUT_US:
+        bits += 8.0
+    if time_us - s[LAST_MAG] <= SENSOR_TIMEOUT_US:
+        bits += 16.0
+    return bits
+
+
+@njit(cache=True)
+def estimator_outputs(att: np.ndarray, pf: np.ndarray, s: np.ndarray, time_us: float) -> tuple:
     """The numbers a NavState needs: the tuples q (4), euler (3), ω (3), pos (3), vel (3),
-    kinematic accel NED (3) as NavState holds them, then the floats lat, lon, alt, N/E position
-    variances, initialised, age, the two flags passed through, cos(tilt) (as
-    cos(geometry.tilt_rad(q))). Propagates the N/E covariance to `time_us` (for the health
-    check)."""
+    kinematic accel NED (3) as NavState holds them, then the floats lat, lon, alt, the health
+    bits (`health_bits`), cos(tilt) (as cos(geometry.tilt_rad(q))). Propagates the N/E
+    covariance to `time_us` (for the health check)."""
     n, e, d = pf[0:AXIS_SIZE], pf[AXIS_SIZE : 2 * AXIS_SIZE], pf[2 * AXIS_SIZE : 3 * AXIS_SIZE]
     qw, qx, qy, qz = att[_A_Q], att[_A_Q + 1], att[_A_Q + 2], att[_A_Q + 3]
     roll, pitch, yaw = gj.quat_to_euler(qw, qx, qy, qz)
@@ -92,8 +124,7 @@ def estimator_outputs(att: np.ndarray, pf: np.ndarray, s: np.ndarray, time_us: f
     return (
         (qw, qx, qy, qz), (roll, pitch, yaw), (s[GYRO_FILT], s[GYRO_FILT + 1], s[GYRO_FILT + 2]),
         (pn, pe, d[_P]), (vn, ve, d[_V]), (s[ACCEL_NED], s[ACCEL_NED + 1], s[ACCEL_NED + 2]),
-        lat, lon, alt,
-        n[_P00], e[_P00], att[_A_INIT], att[_A_AGE], imu_used, field_used,
+        lat, lon, alt, health_bits(att, n[_P00], e[_P00], s, time_us),
         math.cos(math.acos(gj.clamp(1.0 - 2.0 * (qx * qx + qy * qy), -1.0, 1.0))),
     )  # fmt: skip
 
@@ -102,7 +133,7 @@ _A = float64[::1]
 _F, _B3 = float64, types.UniTuple(float64, 3)
 # explicit signature: one specialisation, called through its entry point (kernel_entry)
 _STEP_SIGNATURE = types.Tuple(
-    (types.UniTuple(float64, 4), _B3, _B3, _B3, _B3, _B3) + (float64,) * 10
+    (types.UniTuple(float64, 4), _B3, _B3, _B3, _B3, _B3) + (float64,) * 5
 )(
     _A, float64[:, ::1], _F, boolean, _F, _F, _F, _F, _F, _F, boolean, _F, _F, _F, _F, boolean,
     _F, _F, boolean,
@@ -117,24 +148,27 @@ def estimator_step(state: np.ndarray, hist: np.ndarray, time_us: float, has_imu:
     """The 400 Hz estimator: IMU (rad/s, m/s² FRD) and compass into the attitude filter, gyro
     low-pass, NED acceleration into the position filter's prediction, barometer height
     (`baro_d_m`, NED down, variance m²) fused; returns `estimator_outputs` (before GPS).
-    `state` is the packed buffer (O_ATT attitude filter, O_PF position filter, O_EST own)."""
+    `state` is the packed buffer (O_ATT attitude filter, O_PF position filter, O_EST own);
+    the times a sample was used are kept there (LAST_*) for the health flags."""
     att, pf, s = state[O_ATT:O_PF], state[O_PF:O_EST], state[O_EST:]
-    imu_used = 0.0
     if (
         has_imu and math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gz)
         and math.isfinite(ax) and math.isfinite(ay) and math.isfinite(az)
     ):  # fmt: skip
         s[GYRO], s[GYRO + 1], s[GYRO + 2] = gx, gy, gz
         s[ACCEL], s[ACCEL + 1], s[ACCEL + 2] = ax, ay, az
-        imu_used = 1.0
-    field_used = 0.0
+        s[LAST_IMU] = time_us
+    field_used = False
     if has_mag and math.isfinite(mx) and math.isfinite(my) and math.isfinite(mz):
         norm = math.sqrt(mx * mx + my * my + mz * mz)
         if 0.05 < norm < 2.0:
-            field_used = 1.0
+            field_used = True
+            s[LAST_MAG] = time_us
+    if baro_fuse or baro_reset:
+        s[LAST_BARO] = time_us
     g0, g1, g2 = s[GYRO], s[GYRO + 1], s[GYRO + 2]
     attitude_filter_step(att, g0, g1, g2, s[ACCEL], s[ACCEL + 1], s[ACCEL + 2],
-                         field_used != 0.0, mx, my, mz, dt_s, s[GPS_ACCEL],
+                         field_used, mx, my, mz, dt_s, s[GPS_ACCEL],
                          s[GPS_ACCEL + 1], s[GPS_ACCEL + 2])  # fmt: skip
     o0, o1, o2 = g0 - att[_A_BIAS], g1 - att[_A_BIAS + 1], g2 - att[_A_BIAS + 2]
     al = lowpass_alpha(s[GYRO_HZ], dt_s)
@@ -155,12 +189,60 @@ def estimator_step(state: np.ndarray, hist: np.ndarray, time_us: float, has_imu:
         pos_layout.axis_reset(pf[2 * AXIS_SIZE : 3 * AXIS_SIZE], 0.0, 0.0, baro_var, 0.25,
                               time_us)  # fmt: skip
         pf[pos_layout.CORR : pos_layout.PF_SIZE] = 0.0
+        s[BARO_REF_SET] = 1.0
     elif baro_fuse:
         filter_fuse(pf, hist, 2, 0, baro_d_m, baro_var, time_us, False, 0.0)
-    return estimator_outputs(att, pf, s, time_us, imu_used, field_used)
+    return estimator_outputs(att, pf, s, time_us)
 
 
 _estimator_step = entry_point(estimator_step)
+
+_GPS_SIGNATURE = _STEP_SIGNATURE.return_type(
+    _A, float64[:, ::1], _F, _F, _F, _F, _F, _F, _F, _F, _F, _F, boolean, _F, _F,
+)  # fmt: skip
+
+
+@njit(_GPS_SIGNATURE, cache=True)
+def gps_fuse_step(state: np.ndarray, hist: np.ndarray, time_us: float, pos_n_m: float,
+                  pos_e_m: float, vel_n_m_s: float, vel_e_m_s: float, vel_d_m_s: float,
+                  pos_var: float, vel_var: float, vel_d_var: float, measured_at_us: float,
+                  fuse_height: bool, pos_d_m: float, pos_d_var: float) -> tuple:  # fmt: skip
+    """One GPS fix into the position filter of the packed `state` (after `estimator_step`):
+    N, E position (m from the origin), N, E, D velocity (m/s), and with `fuse_height` the
+    height (NED down, m) when the barometer is stale, each compared with the state the
+    history held at `measured_at_us` (variances m², m²/s²); returns `estimator_outputs`.
+    One call for what were six (`PositionFilter.fuse` each), same order and arithmetic."""
+    att, pf, s = state[O_ATT:O_PF], state[O_PF:O_EST], state[O_EST:]
+    filter_fuse(pf, hist, 0, 0, pos_n_m, pos_var, time_us, True, measured_at_us)
+    filter_fuse(pf, hist, 1, 0, pos_e_m, pos_var, time_us, True, measured_at_us)
+    filter_fuse(pf, hist, 0, 1, vel_n_m_s, vel_var, time_us, True, measured_at_us)
+    filter_fuse(pf, hist, 1, 1, vel_e_m_s, vel_var, time_us, True, measured_at_us)
+    filter_fuse(pf, hist, 2, 1, vel_d_m_s, vel_d_var, time_us, True, measured_at_us)
+    if fuse_height:
+        filter_fuse(pf, hist, 2, 0, pos_d_m, pos_d_var, time_us, True, measured_at_us)
+    s[LAST_GPS_FUSED] = time_us
+    return estimator_outputs(att, pf, s, time_us)
+
+
+_gps_fuse_step = entry_point(gps_fuse_step)
+_make_nav_state = positional_builder(NavState)
+
+
+def _checked_imu_mag(frame: SensorFrame) -> tuple:
+    """(has_imu, gyro xyz, accel xyz, has_mag, field xyz) of a frame as floats, a sample that
+    is not three numbers counting as absent (the slow path of `Estimator.update`)."""
+    try:
+        g0, g1, g2 = (float(v) for v in frame.imu.gyro_frd_rad_s)
+        a0, a1, a2 = (float(v) for v in frame.imu.accel_frd_m_s2)
+        imu = (True, g0, g1, g2, a0, a1, a2)
+    except (AttributeError, TypeError, ValueError, OverflowError):
+        imu = (False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    try:
+        m0, m1, m2 = (float(v) for v in frame.mag.field_frd_gauss)  # type: ignore[union-attr]
+        mag = (frame.mag is not None, m0, m1, m2)
+    except (AttributeError, TypeError, ValueError, OverflowError):
+        mag = (False, 0.0, 0.0, 0.0)
+    return imu + mag
 
 
 @dataclass(frozen=True, slots=True)
@@ -209,13 +291,11 @@ class Estimator:
         self._s = self._state[O_EST:]
         self._s[ACCEL + 2] = -GRAVITY_M_S2
         self._s[GYRO_HZ] = config.gyro_filter_hz
+        self._baro_var_m2 = config.baro_noise_m**2
         self._origin: tuple[float, float, float] | None = None
         self._baro_ref_m: float | None = None
-        self._last_imu_us = -(10**12)
-        self._last_baro_us = -(10**12)
-        self._last_mag_us = -(10**12)
-        self._last_gps_good_us = -(10**12)
-        self._last_gps_fused_us = -(10**12)
+        self._s[LAST_IMU : LAST_GPS_FUSED + 1] = NEVER_US  # the kernel's sensor times
+        self._last_gps_good_us = -(10**12)  # (mirrored in the buffer: LAST_GPS_GOOD)
         self._last_truth_us = -(10**12)
         self._gps_vel_prev: tuple[int, Vec3] | None = None
         self._gps_accel: Vec3 = (0.0, 0.0, 0.0)
@@ -236,6 +316,7 @@ class Estimator:
         a.declination_rad = config.declination_rad
         self.position.set_noise(config.accel_noise_m_s2, config.accel_bias_noise_m_s3)
         self._s[GYRO_HZ] = config.gyro_filter_hz
+        self._baro_var_m2 = config.baro_noise_m**2
 
     @property
     def origin(self) -> tuple[float, float, float] | None:
@@ -272,11 +353,11 @@ class Estimator:
             self.tilt_cos = math.cos(tilt_rad(self.state.q_wxyz))
             return self.state
         imu = frame.imu
+        # the values go to the kernel as they are (its entry point converts ints and numpy
+        # scalars to float64); anything it cannot take is sorted out in `_checked_imu_mag`
         try:
             g0, g1, g2 = imu.gyro_frd_rad_s  # type: ignore[union-attr]
             a0, a1, a2 = imu.accel_frd_m_s2  # type: ignore[union-attr]
-            g0, g1, g2 = float(g0), float(g1), float(g2)
-            a0, a1, a2 = float(a0), float(a1), float(a2)
             has_imu = True
         except (AttributeError, TypeError, ValueError):
             has_imu = False
@@ -287,7 +368,6 @@ class Estimator:
         if mag is not None:
             try:
                 m0, m1, m2 = mag.field_frd_gauss
-                m0, m1, m2 = float(m0), float(m1), float(m2)
                 has_mag = True
             except (AttributeError, TypeError, ValueError):
                 m0 = m1 = m2 = 0.0
@@ -310,26 +390,28 @@ class Estimator:
             else:
                 baro_fuse = True
                 baro_d = -(h - self._baro_ref_m)
-            self._last_baro_us = t
-        out = _estimator_step(
-            self._state, self._pf_hist, float(t), has_imu, g0, g1, g2, a0, a1, a2, has_mag, m0,
-            m1, m2, float(dt_s), baro_fuse, baro_d, self.cfg.baro_noise_m**2, baro_reset,
-        )  # fmt: skip
-        if out[13]:
-            self._last_imu_us = t
-        if out[14]:
-            self._last_mag_us = t
+        try:
+            out = _estimator_step(
+                self._state, self._pf_hist, t, has_imu, g0, g1, g2, a0, a1, a2, has_mag, m0, m1,
+                m2, dt_s, baro_fuse, baro_d, self._baro_var_m2, baro_reset,
+            )  # fmt: skip
+        except (TypeError, ValueError, OverflowError):  # a sample the kernel cannot take
+            has_imu, g0, g1, g2, a0, a1, a2, has_mag, m0, m1, m2 = _checked_imu_mag(frame)
+            out = _estimator_step(
+                self._state, self._pf_hist, float(t), has_imu, g0, g1, g2, a0, a1, a2, has_mag,
+                m0, m1, m2, float(dt_s), baro_fuse, baro_d, self._baro_var_m2, baro_reset,
+            )  # fmt: skip
         # --- GPS ---
         if gps is not None:
             self.gps_fix_type = gps.fix_type
             self.gps_satellites = gps.satellites
         if gps_good:
-            self._fuse_gps(frame, gps)  # type: ignore[arg-type]
-            out = estimator_outputs(self.attitude.a, self.position.f, self._s, float(t),
-                                    out[13], out[14])  # fmt: skip
-        self.tilt_cos = out[15]
-        self.state = self._build_state(t, out)
-        return self.state
+            out = self._fuse_gps(frame, gps)  # type: ignore[arg-type]
+        q, euler, omega, pos, vel, accel, lat, lon, alt, bits, self.tilt_cos = out
+        health = _HEALTH_OF_BITS[bits]
+        nav = self.state = _make_nav_state(t, q, euler, omega, pos, vel, accel, lat, lon, alt,
+                                           self._origin is not None, health)  # fmt: skip
+        return nav
 
     def _set_gps_accel(self, accel_ned_m_s2: Vec3) -> None:
         self._gps_accel = accel_ned_m_s2
@@ -367,15 +449,17 @@ class Estimator:
             )
         )
 
-    def _fuse_gps(self, frame: SensorFrame, gps) -> None:
+    def _fuse_gps(self, frame: SensorFrame, gps) -> tuple:
+        """A good fix: sets the origin (the first) or fuses it; returns `estimator_outputs`."""
         cfg = self.cfg
         t = frame.time_us
         pf = self.position
         self._last_gps_good_us = t
+        self._s[LAST_GPS_GOOD] = t
         measured_at = min(gps.time_us, t - int(cfg.gps_delay_s * 1e6))
         if self.origin is None:
             if not self.attitude.initialised:
-                return
+                return estimator_outputs(self.attitude.a, pf.f, self._s, float(t))
             z = pf.axes[2].p
             self.origin = (gps.lat_deg, gps.lon_deg, gps.alt_amsl_m + z)
             v = gps.vel_ned_m_s
@@ -384,52 +468,23 @@ class Estimator:
                 pf.axes[i].reset(0.0, v[i], pos_var=pos_var, vel_var=cfg.gps_vel_noise_m_s**2,
                                  time_us=t)  # fmt: skip
             pf.clear_history()
-            self._last_gps_fused_us = t
-            return
+            self._s[LAST_GPS_FUSED] = t
+            return estimator_outputs(self.attitude.a, pf.f, self._s, float(t))
         lat0, lon0, alt0 = self.origin
         n, e = lla_to_ne_m(gps.lat_deg, gps.lon_deg, lat0, lon0)
         eph = gps.eph_m if math.isfinite(gps.eph_m) else cfg.gps_pos_noise_m
         r_pos = max(cfg.gps_pos_noise_m, eph) ** 2
-        r_vel = cfg.gps_vel_noise_m_s**2
-        pf.fuse(0, 0, n, r_pos, time_us=t, measured_at_us=measured_at)
-        pf.fuse(1, 0, e, r_pos, time_us=t, measured_at_us=measured_at)
         v = gps.vel_ned_m_s
-        pf.fuse(0, 1, v[0], r_vel, time_us=t, measured_at_us=measured_at)
-        pf.fuse(1, 1, v[1], r_vel, time_us=t, measured_at_us=measured_at)
-        pf.fuse(2, 1, v[2], cfg.gps_veld_noise_m_s**2, time_us=t, measured_at_us=measured_at)
-        if t - self._last_baro_us > SENSOR_TIMEOUT_US:
-            # no barometer: fall back to GPS height
+        # no barometer: fall back to GPS height
+        fuse_height = t - self._s[LAST_BARO] > SENSOR_TIMEOUT_US
+        height_d = height_var = 0.0
+        if fuse_height:
             epv = gps.epv_m if math.isfinite(gps.epv_m) else 3.0
-            pf.fuse(2, 0, -(gps.alt_amsl_m - alt0), max(epv, 1.0) ** 2, time_us=t,
-                    measured_at_us=measured_at)  # fmt: skip
-        self._last_gps_fused_us = t
-
-    def _build_state(self, t: int, out: tuple) -> NavState:
-        """NavState from the kernel's output tuple (see `estimator_outputs`) and the health."""
-        origin = self._origin
-        imu_ok = t - self._last_imu_us <= SENSOR_TIMEOUT_US
-        horiz_ok = (
-            imu_ok and origin is not None
-            and t - self._last_gps_fused_us <= GPS_TIMEOUT_US
-            and out[9] < HORIZ_POS_MAX_VAR_M2 and out[10] < HORIZ_POS_MAX_VAR_M2
-        )  # fmt: skip
-        bits = 0
-        if imu_ok:
-            if out[11] and out[12] >= ATTITUDE_SETTLE_S:
-                bits = 1
-            if horiz_ok:
-                bits |= 2
-            if self._baro_ref_m is not None and (
-                horiz_ok or t - self._last_baro_us <= SENSOR_TIMEOUT_US
-            ):
-                bits |= 4
-        if t - self._last_gps_good_us <= GPS_TIMEOUT_US:
-            bits |= 8
-        if t - self._last_mag_us <= SENSOR_TIMEOUT_US:
-            bits |= 16
-        return make_nav_state(
-            t, out[0], out[1], out[2], out[3], out[4], out[5], out[6], out[7], out[8],
-            origin is not None, _HEALTH[bits],
+            height_d, height_var = -(gps.alt_amsl_m - alt0), max(epv, 1.0) ** 2
+        return _gps_fuse_step(
+            self._state, self._pf_hist, float(t), n, e, float(v[0]), float(v[1]), float(v[2]),
+            r_pos, cfg.gps_vel_noise_m_s**2, cfg.gps_veld_noise_m_s**2, float(measured_at),
+            fuse_height, height_d, height_var,
         )  # fmt: skip
 
     # ------------------------------------------------------------------------------------------
@@ -456,7 +511,7 @@ class Estimator:
         n, e = lla_to_ne_m(truth.lat_deg, truth.lon_deg, lat0, lon0)
         fa = quat_rotate(q, truth.accel_frd_m_s2)
         self._last_truth_us = t
-        self._last_baro_us = t
+        self._s[LAST_BARO] = t
         del dt_s
         return NavState(
             t, q, quat_to_euler(q), truth.omega_frd_rad_s, (n, e, alt0 - truth.alt_amsl_m),

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from fcu.core.modes.base import CopterMode, FlightMode, Setpoints
+from fcu.core.modes.base import CopterMode, FlightMode, Setpoints, make_setpoints
 
 
 class AltHoldMode(FlightMode):
@@ -31,4 +31,4 @@ class AltHoldMode(FlightMode):
         yaw = self.advance_yaw(yaw_rate, dt_s)
         ctx.alt_ctl.set_climb_rate(climb, dt_s)
         thr = ctx.run_altitude(dt_s)
-        return Setpoints(roll, pitch, yaw, yaw_rate, thr, spool_up=True)
+        return make_setpoints(roll, pitch, yaw, yaw_rate, thr, True, None)

@@ -26,7 +26,7 @@ from enum import IntEnum
 
 from fcu.core.geometry import Vec3
 from fcu.core.mission import RELATIVE_FRAMES, Cmd, MissionItem
-from fcu.core.modes.base import CopterMode, FlightMode, Setpoints
+from fcu.core.modes.base import CopterMode, FlightMode, Setpoints, make_setpoints
 from fcu.core.modes.land import run_landing
 from fcu.core.modes.rtl import RtlMode, RtlPhase
 from fcu.core.modes.track import LineTrack
@@ -465,7 +465,7 @@ class AutoMode(FlightMode):
             yaw = self.advance_yaw(0.0, dt_s)
         if self.state is _ACTIVE:
             self._verify_nav(dt_s)
-        return Setpoints(roll, pitch, yaw, 0.0, thr, spool_up=True)
+        return make_setpoints(roll, pitch, yaw, 0.0, thr, True, None)
 
     def _arrived(self) -> bool:
         track, dest = self._track, self._dest

@@ -16,6 +16,7 @@ from fcu.core.control.altitude import AltitudeController
 from fcu.core.control.position import PositionController
 from fcu.core.control.position_stage import run_position_altitude
 from fcu.core.estimator.navstate import NavState
+from fcu.core.frozen_build import positional_builder
 from fcu.core.geometry import Quat, Vec3
 
 
@@ -59,6 +60,11 @@ class Setpoints:
     throttle: float = 0.0
     spool_up: bool = True
     q_sp: Quat | None = None
+
+
+#: `Setpoints(...)` with every field given positionally, for the modes' 400 Hz return (no
+#: dataclass __init__; see frozen_build): roll, pitch, yaw, yaw_rate, throttle, spool_up, q_sp.
+make_setpoints = positional_builder(Setpoints)
 
 
 @dataclass(slots=True)
@@ -141,8 +147,7 @@ class ModeContext:
         nav = self.nav
         return run_position_altitude(
             self.pos_ctl, self.alt_ctl, nav.pos_ned_m, nav.vel_ned_m_s, nav.accel_ned_m_s2,
-            nav.euler_rad[2], self.tilt_cos, dt_s, limit_lower=self.limit_lower,
-            limit_upper=self.limit_upper,
+            nav.euler_rad[2], self.tilt_cos, dt_s, self.limit_lower, self.limit_upper,
         )  # fmt: skip
 
     def run_position(self, dt_s: float) -> tuple[float, float]:
@@ -253,4 +258,4 @@ class FlightMode:
         self.yaw_sp_rad = nav.euler_rad[2]
         ctx.alt_ctl.relax(nav.pos_ned_m[2])
         ctx.pos_ctl.reset((nav.pos_ned_m[0], nav.pos_ned_m[1]))
-        return Setpoints(0.0, 0.0, self.yaw_sp_rad, 0.0, 0.0, spool_up=False)
+        return make_setpoints(0.0, 0.0, self.yaw_sp_rad, 0.0, 0.0, False, None)

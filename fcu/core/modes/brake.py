@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from fcu.core.modes.base import CopterMode, FlightMode, Setpoints
+from fcu.core.modes.base import CopterMode, FlightMode, Setpoints, make_setpoints
 
 
 class BrakeMode(FlightMode):
@@ -31,4 +31,4 @@ class BrakeMode(FlightMode):
         ctx.pos_ctl.set_vel_target((0.0, 0.0), dt_s, ctx.pos_ctl.accel_limit_m_s2 * 0.7)
         ctx.alt_ctl.set_climb_rate(0.0, dt_s)
         roll, pitch, thr = ctx.run_position_altitude(dt_s)
-        return Setpoints(roll, pitch, self.yaw_sp_rad, 0.0, thr, spool_up=True)
+        return make_setpoints(roll, pitch, self.yaw_sp_rad, 0.0, thr, True, None)

@@ -26,7 +26,7 @@ from fcu.core.geometry import (
     quat_normalize,
     quat_to_euler,
 )
-from fcu.core.modes.base import CopterMode, FlightMode, Setpoints
+from fcu.core.modes.base import CopterMode, FlightMode, Setpoints, make_setpoints
 from fcu.core.modes.track import LineTrack
 
 MAX_SPEED_M_S = 50.0
@@ -381,12 +381,16 @@ class GuidedMode(FlightMode):
         else:
             track = self._track
             if track is not None:
-                nav = ctx.nav
-                lag = math.dist(nav.pos_ned_m, (ctx.pos_ctl.pos_sp_ne_m[0],
-                                                ctx.pos_ctl.pos_sp_ne_m[1],
-                                                ctx.alt_ctl.pos_sp_d_m))  # fmt: skip
-                pos, vel = track.advance(dt_s, hold=lag > 10.0)
-                ctx.follow_track(pos, vel, track.accel_ned_m_s2)
+                rest = track.rest
+                if rest is not None:  # at the destination: what `advance` would return
+                    ctx.follow_track(*rest)
+                else:
+                    nav = ctx.nav
+                    lag = math.dist(nav.pos_ned_m, (ctx.pos_ctl.pos_sp_ne_m[0],
+                                                    ctx.pos_ctl.pos_sp_ne_m[1],
+                                                    ctx.alt_ctl.pos_sp_d_m))  # fmt: skip
+                    pos, vel = track.advance(dt_s, hold=lag > 10.0)
+                    ctx.follow_track(pos, vel, track.accel_ned_m_s2)
                 if sub is _TAKEOFF and track.done:
                     self.submode = _POSITION
             else:
@@ -397,7 +401,7 @@ class GuidedMode(FlightMode):
         if ctx.landed and sub is _TAKEOFF:
             roll = pitch = 0.0  # no lean before lift-off
         yaw, yaw_rate = self._yaw(dt_s)
-        return Setpoints(roll, pitch, yaw, yaw_rate, thr, spool_up=True)
+        return make_setpoints(roll, pitch, yaw, yaw_rate, thr, True, None)
 
     def _run_attitude(self, dt_s: float) -> Setpoints:
         ctx = self.ctx
@@ -417,7 +421,7 @@ class GuidedMode(FlightMode):
         nav = ctx.nav
         ctx.pos_ctl.reset((nav.pos_ned_m[0], nav.pos_ned_m[1]))
         self.yaw_sp_rad = y
-        return Setpoints(r, p, y, self._target_yaw_rate, thr, True, q)
+        return make_setpoints(r, p, y, self._target_yaw_rate, thr, True, q)
 
     @property
     def takeoff_complete(self) -> bool:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from fcu.core.modes.base import CopterMode, FlightMode, ModeContext, Setpoints
+from fcu.core.modes.base import CopterMode, FlightMode, ModeContext, Setpoints, make_setpoints
 
 
 def land_descent_rate(ctx: ModeContext) -> float:
@@ -28,7 +28,7 @@ def run_landing(mode: FlightMode, dt_s: float, *, hold_position: bool) -> Setpoi
     else:
         roll, pitch = mode.pilot_lean_angles()
         thr = ctx.run_altitude(dt_s)
-    return Setpoints(roll, pitch, mode.yaw_sp_rad, 0.0, thr, spool_up=True)
+    return make_setpoints(roll, pitch, mode.yaw_sp_rad, 0.0, thr, True, None)
 
 
 class LandMode(FlightMode):

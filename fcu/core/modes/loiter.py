@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from fcu.core.modes.base import CopterMode, FlightMode, Setpoints
+from fcu.core.modes.base import CopterMode, FlightMode, Setpoints, make_setpoints
 
 
 class LoiterMode(FlightMode):
@@ -43,4 +43,4 @@ class LoiterMode(FlightMode):
         roll, pitch, thr = ctx.run_position_altitude(dt_s)
         yaw_rate = self.pilot_yaw_rate()
         yaw = self.advance_yaw(yaw_rate, dt_s)
-        return Setpoints(roll, pitch, yaw, yaw_rate, thr, spool_up=True)
+        return make_setpoints(roll, pitch, yaw, yaw_rate, thr, True, None)

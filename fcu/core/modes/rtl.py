@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from enum import IntEnum
 
-from fcu.core.modes.base import CopterMode, FlightMode, Setpoints
+from fcu.core.modes.base import CopterMode, FlightMode, Setpoints, make_setpoints
 from fcu.core.modes.land import run_landing
 from fcu.core.modes.track import LineTrack
 from fcu.core.rally import best_return_point
@@ -82,7 +82,7 @@ class RtlMode(FlightMode):
         pos, vel = self._track.advance(dt_s, hold=math.dist(nav.pos_ned_m, sp) > 10.0)
         ctx.follow_track(pos, vel, self._track.accel_ned_m_s2)
         roll, pitch, thr = ctx.run_position_altitude(dt_s)
-        return Setpoints(roll, pitch, self.yaw_sp_rad, 0.0, thr, spool_up=True)
+        return make_setpoints(roll, pitch, self.yaw_sp_rad, 0.0, thr, True, None)
 
     def run(self, dt_s: float) -> Setpoints:
         ctx = self.ctx

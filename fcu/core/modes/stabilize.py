@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from fcu.core.modes.base import CopterMode, FlightMode, Setpoints
+from fcu.core.modes.base import CopterMode, FlightMode, Setpoints, make_setpoints
 
 
 def pilot_throttle_curve(stick: float, throttle_hover: float) -> float:
@@ -38,4 +38,4 @@ class StabilizeMode(FlightMode):
             thr /= max(ctx.tilt_cos, 0.5)
         nav = ctx.nav
         ctx.alt_ctl.relax(nav.pos_ned_m[2])  # ready for a switch to ALT_HOLD
-        return Setpoints(roll, pitch, yaw, yaw_rate, min(1.0, thr), spool_up=True)
+        return make_setpoints(roll, pitch, yaw, yaw_rate, min(1.0, thr), True, None)

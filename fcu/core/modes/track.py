@@ -31,7 +31,9 @@ def _line_speed(direction: Vec3, speed_xy: float, speed_up: float, speed_dn: flo
 class LineTrack:
     """Target moving along a segment; `advance(dt)` returns (pos_ned, vel_ned)."""
 
-    __slots__ = ("_a", "_dir", "_len", "_s", "_speed", "_v", "accel", "dest", "paused", "start")
+    __slots__ = (
+        "_a", "_dir", "_len", "_s", "_speed", "_v", "accel", "dest", "paused", "rest", "start",
+    )  # fmt: skip
 
     def __init__(self, start: Vec3, dest: Vec3, *, speed_xy: float, speed_up: float,
                  speed_dn: float, accel_m_s2: float, v0_m_s: float = 0.0) -> None:  # fmt: skip
@@ -46,10 +48,16 @@ class LineTrack:
         self._v = max(0.0, min(v0_m_s, self._speed)) if math.isfinite(v0_m_s) else 0.0
         self.paused = False
         self._a = 0.0
+        #: (pos, vel, accel) once the target rests at the destination, else None: every later
+        #: `advance` returns exactly these (speed and acceleration stay 0 whatever the limits,
+        #: `hold` or a pause say), so a caller may use them instead of advancing
+        self.rest: tuple[Vec3, Vec3, Vec3] | None = None
 
     @property
     def accel_ned_m_s2(self) -> Vec3:
         """The target's acceleration in the last step (feed-forward for the controllers)."""
+        if self.rest is not None:
+            return self.rest[2]
         d, a = self._dir, self._a
         return (d[0] * a, d[1] * a, d[2] * a)
 
@@ -85,6 +93,9 @@ class LineTrack:
 
     def advance(self, dt_s: float, *, hold: bool = False) -> tuple[Vec3, Vec3]:
         """Move the target by one step (`hold` freezes it while the vehicle lags)."""
+        rest = self.rest
+        if rest is not None:
+            return rest[0], rest[1]
         if not hold:
             remaining = max(0.0, self._len - self._s)
             cruise = 0.0 if self.paused else self._speed
@@ -98,5 +109,8 @@ class LineTrack:
             self._v = 0.0
             self._a = 0.0
         d, s, v, p0 = self._dir, self._s, self._v, self.start
-        return (p0[0] + d[0] * s, p0[1] + d[1] * s, p0[2] + d[2] * s), (d[0] * v, d[1] * v,
-                                                                        d[2] * v)  # fmt: skip
+        pos = (p0[0] + d[0] * s, p0[1] + d[1] * s, p0[2] + d[2] * s)
+        vel = (d[0] * v, d[1] * v, d[2] * v)
+        if v == 0.0 and self._a == 0.0 and s >= self._len:
+            self.rest = (pos, vel, self.accel_ned_m_s2)
+        return pos, vel

@@ -68,3 +68,63 @@ def test_fast_nav_state_constructor_builds_an_equal_frozen_state():
     assert fast == NavState(*args) and hash(fast) == hash(NavState(*args))
     with pytest.raises(AttributeError):
         fast.time_us = 6  # type: ignore[misc]
+
+
+def _fuse_gps_one_call_at_a_time(est, frame, gps):
+    """The GPS fusion as six PositionFilter.fuse calls (the reference gps_fuse_step fuses)."""
+    from fcu.core.estimator.estimator import (
+        LAST_BARO,
+        LAST_GPS_FUSED,
+        LAST_GPS_GOOD,
+        SENSOR_TIMEOUT_US,
+    )
+    from fcu.core.estimator.geodesy import lla_to_ne_m
+
+    cfg, t, pf = est.cfg, frame.time_us, est.position
+    est._last_gps_good_us = t
+    est._s[LAST_GPS_GOOD] = t
+    measured_at = min(gps.time_us, t - int(cfg.gps_delay_s * 1e6))
+    lat0, lon0, alt0 = est.origin
+    n, e = lla_to_ne_m(gps.lat_deg, gps.lon_deg, lat0, lon0)
+    r_pos = max(cfg.gps_pos_noise_m, gps.eph_m) ** 2
+    r_vel = cfg.gps_vel_noise_m_s**2
+    v = gps.vel_ned_m_s
+    r_veld = cfg.gps_veld_noise_m_s**2
+    for axis, index, value, var in ((0, 0, n, r_pos), (1, 0, e, r_pos), (0, 1, v[0], r_vel),
+                                    (1, 1, v[1], r_vel), (2, 1, v[2], r_veld)):  # fmt: skip
+        pf.fuse(axis, index, value, var, time_us=t, measured_at_us=measured_at)
+    if t - est._s[LAST_BARO] > SENSOR_TIMEOUT_US:
+        pf.fuse(2, 0, -(gps.alt_amsl_m - alt0), max(gps.epv_m, 1.0) ** 2, time_us=t,
+                measured_at_us=measured_at)  # fmt: skip
+    est._s[LAST_GPS_FUSED] = t
+
+
+@pytest.mark.parametrize("baro", [True, False])
+def test_gps_fix_fused_in_one_kernel_call_equals_the_fuse_calls_in_turn(frames, baro):
+    import dataclasses
+
+    from fcu.core.estimator.estimator import estimator_outputs
+
+    fast, ref = Estimator(EstimatorConfig()), Estimator(EstimatorConfig())
+    slow_fuse = ref._fuse_gps
+
+    def reference(frame, gps):
+        if ref.origin is None:
+            return slow_fuse(frame, gps)
+        _fuse_gps_one_call_at_a_time(ref, frame, gps)
+        return estimator_outputs(ref.attitude.a, ref.position.f, ref._s, float(frame.time_us))
+
+    ref._fuse_gps = reference  # type: ignore[method-assign]
+    fused = 0
+    for i in range(2400):
+        f = frames(i, baro=baro)
+        if f.gps is not None and i > 1200:  # the vehicle drifting north-east at 0.5 m/s
+            g = f.gps
+            lat = g.lat_deg + 4.5e-6 * (i - 1200) / 400
+            gps = dataclasses.replace(g, lat_deg=lat, vel_ned_m_s=(0.5, 0.5, 0.1))
+            f = dataclasses.replace(f, gps=gps)
+            fused += 1
+        a, b = fast.update(f, 0.0025), ref.update(f, 0.0025)
+        assert a == b
+    assert fast._state.tobytes() == ref._state.tobytes() and fused == 29
+    assert fast.state.health.horiz_pos_ok and fast.state.pos_ned_m[0] > 0.5

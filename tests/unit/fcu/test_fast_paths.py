@@ -144,3 +144,77 @@ def test_packed_inner_state_is_shared_with_the_controllers_after_a_frame_change(
     ap.params.set("FRAME_TYPE", 0, save=False)  # '+': a new Mixer, packed in
     assert ap.mixer.frame == "+" and ap.mixer.m.base is ap._inner
     assert ap._inner[O_MIX : O_MIX + 4].tolist() == list(ap.mixer.roll_factor)
+
+
+def test_positional_builder_falls_back_when_the_layout_refuses_the_class_switch():
+    @dataclasses.dataclass(frozen=True, slots=True)
+    class Base:
+        x: float
+
+    @dataclasses.dataclass(frozen=True, slots=True)
+    class Child(Base):  # slots split over two classes: no plain twin has this layout
+        y: float
+
+    build = positional_builder(Child)
+    fast = build(1.5, -2.0)
+    assert type(fast) is Child and fast == Child(1.5, -2.0) and hash(fast) == hash(Child(1.5, -2.0))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        fast.y = 0.0  # type: ignore[misc]
+
+
+def _flying_autopilot(frames) -> Autopilot:
+    """Standing frames, GUIDED, armed and taking off: the xy + z kernel has run."""
+    from fcu.core import CopterMode
+
+    ap = Autopilot(ParameterStore())
+    for i in range(800):
+        ap.step(frames(i))
+    assert ap.set_mode(CopterMode.GUIDED) == 0 and ap.arm() == 0 and ap.takeoff(5.0) == 0
+    for i in range(800, 1000):
+        ap.step(frames(i))
+    return ap
+
+
+def test_internals_in_flight_equal_the_controllers_status_records(frames):
+    ap = _flying_autopilot(frames)
+    assert ap.pos_ctl._garr.base is ap.alt_ctl._garr.base is not None  # the packed path
+    snap = ap.internals()
+    assert snap["altitude"] == ap.alt_ctl.status() and snap["position"] == ap.pos_ctl.status()
+    assert snap["rate"] == ap.rate_ctl.status() and snap["attitude"] == ap.att_ctl.status()
+    assert snap["altitude"].throttle > 0.1 and snap["rate"].roll == ap.rate_ctl.status().roll
+    assert snap["landed"] is ap.land_detector.landed
+    assert snap["spool_state"] == ap.motors.spool_state.name
+
+
+def test_battery_charge_counted_at_10_hz_matches_the_per_cycle_integral(frames):
+    """The battery failsafe runs at 10 Hz; the charge still follows each current sample."""
+    ap = Autopilot(ParameterStore())
+    expected = 0.0
+    current_a = 0.0
+    for i in range(1200):
+        f = frames(i)
+        if f.battery is not None:
+            current_a = 1.0 + 0.5 * (i // 40)  # a new current every sample: 1, 1.5, 2, ... A
+            f = dataclasses.replace(f, battery=dataclasses.replace(f.battery, current_a=current_a))
+        ap.step(f)
+        expected += current_a * 0.0025 / 3.6  # what a per-cycle count adds
+    # frame 1200 brings a sample (1 A; the charge before it is counted at the old current)
+    # and falls on the 10 Hz check, which counts its own cycle at the new current
+    ap.step(frames(1200))
+    expected += frames(1200).battery.current_a * 0.0025 / 3.6
+    assert ap.battery.consumed_mah == pytest.approx(expected, rel=1e-12)
+    assert ap.battery.consumed_mah > 4.0
+
+
+@pytest.mark.parametrize("flying", [False, True])
+def test_plain_internals_serialise_to_the_same_json_as_the_records(frames, flying):
+    import orjson
+
+    ap = _flying_autopilot(frames) if flying else Autopilot(ParameterStore())
+    records, plain = ap.internals(), ap.internals_plain()
+    assert list(plain) == list(records)
+    for key, value in records.items():
+        assert orjson.dumps(plain[key]) == orjson.dumps(value), key
+        if dataclasses.is_dataclass(value):
+            assert type(plain[key]) is dict
+    assert plain["rate"]["roll"]["output"] == records["rate"].roll.output  # type: ignore[attr-defined]

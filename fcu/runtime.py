@@ -11,9 +11,10 @@ the core's motor answer before it goes out (the DO_MOTOR_TEST override while dis
 
 Lockstep fast path: while sensor frames keep coming, the loop blocks on the sim socket alone (one
 `recv_into` with a receive timeout: `HilClientLink.receive`; the sensor frame is decoded from the
-buffer straight into a `SensorFrame`, `HilClientLink.next_frame`) and
-looks at the GCS sockets once per `GCS_POLL_PERIOD_US` of *sim* time (a zero-timeout `select`
-over them, then a poll if any is readable): on a 10 ms sim-time grid, so when a command takes
+buffer straight into a `SensorFrame`, `HilClientLink.next_frame`), runs the cycles of one GCS
+poll period in one tight loop (`_lockstep_pass`) and looks at the GCS sockets once per
+`GCS_POLL_PERIOD_US` of *sim* time (a zero-timeout `poll` on a poll object registered once,
+then the links' polls if any is readable): on a 10 ms sim-time grid, so when a command takes
 effect depends on wall timing no more than before (it did already: on whichever cycle the loop
 happened to look), and a fast sim does not pay a dozen syscalls per step. When no sensor
 frame comes within `HIL_WAIT_S` of wall time (the sim is held at SIM_STOP_AT, paced slowly,
@@ -46,6 +47,9 @@ SELECT_TIMEOUT_S = 0.1
 GCS_POLL_PERIOD_US = 10_000
 #: Wall time to wait for the next sensor frame before serving every socket with one select.
 HIL_WAIT_S = 0.02
+#: Most cycles one lockstep pass runs before the loop looks at `should_stop` again (a poll
+#: period holds 4 at 400 Hz; the bound matters only if sim time stalls or jumps).
+MAX_PASS_CYCLES = 64
 
 
 class FcuRuntime:
@@ -80,6 +84,7 @@ class FcuRuntime:
         self._sim_reconnected = False
         self._next_gcs_poll_us = 0
         self._sim_streaming = False  # sensor frames keep coming: take the lockstep fast path
+        self._gcs_poller = None  # a select.poll() with the GCS sockets registered (lockstep)
 
     # -- reboot ----------------------------------------------------------------------------
     def request_reboot(self) -> bool:
@@ -96,6 +101,7 @@ class FcuRuntime:
         self.protocols = protocols
         self.output_filters = list(output_filters)
         self.last_outputs = None
+        self._gcs_poller = None
         if self.hil.connected:
             gcs.sim_link_changed(connected=True)
 
@@ -148,6 +154,7 @@ class FcuRuntime:
     def service_links(self) -> None:
         """Handle what the GCS links received; reboot afterwards if a command asked for it."""
         self.gcs.poll()
+        self._gcs_poller = None  # the socket set may have changed
         if self._reboot_requested:
             self._reboot()
 
@@ -170,25 +177,80 @@ class FcuRuntime:
             self._log(f"fcu: connected to sim at {self.hil.describe()}")
 
     def _lockstep_pass(self) -> bool:
-        """Wait on the sim socket alone; handle what came. False if no frame came in time."""
-        if not self._run_received():
-            if not self.hil.receive(wait=True):
+        """Run cycles on the sim's frames, waiting on the sim socket alone, up to the next GCS
+        poll on the sim-time grid (then poll). False if no frame came in time.
+
+        The steady cycle (`run_cycle` without its once-only checks) is spelled out in the loop,
+        with the parts bound once per pass: a pass runs a GCS poll period of cycles (at most
+        `MAX_PASS_CYCLES`; sim time going back, a restarted sim, polls at once), and nothing
+        inside one swaps the core, the links or the filters (a reboot happens after the poll;
+        a reconnect only in `_ensure_sim`).
+        """
+        hil = self.hil
+        next_frame, receive, send_actuator = hil.next_frame, hil.receive, hil.send_actuator
+        decoder, on_other = self.decoder, self._on_sim_message
+        next_poll_us = self._next_gcs_poll_us
+        frame = next_frame(decoder, on_other)
+        if frame is None:
+            if not receive(True):
                 return False  # nothing within HIL_WAIT_S, or the sim closed the link
-            if not self._run_received():
+            frame = next_frame(decoder, on_other)
+            if frame is None:
                 return False  # a partial frame, or only other messages
+        if self._sim_reconnected or not self._ready_announced:
+            self.run_cycle(frame)  # with the once-only checks (and perhaps a reboot)
+            frame = None
+        step, on_cycle, filters = self.autopilot.step, self.gcs.on_cycle, self.output_filters
+        poll_from_us = next_poll_us - GCS_POLL_PERIOD_US  # sim time before this: it went back
+        for _ in range(MAX_PASS_CYCLES):
+            if frame is not None:
+                t = frame.time_us
+                self.sim_time_us = t
+                outputs = step(frame)
+                for output_filter in filters:
+                    outputs = output_filter(t, outputs)
+                send_actuator(t, outputs.motor_cmd_norm, outputs.armed)
+                self.last_outputs = outputs
+                self.cycles += 1
+                on_cycle(frame)
+            t = self.sim_time_us
+            if t >= next_poll_us or t < poll_from_us or self._reboot_requested:
+                break
+            frame = next_frame(decoder, on_other)
+            if frame is None:
+                if not receive(True):
+                    break  # no frame in time, or a closed link: the next pass finds out
+                frame = next_frame(decoder, on_other)
+                if frame is None:
+                    break  # a partial frame, or only other messages: the same
         t = self.sim_time_us
-        if t >= self._next_gcs_poll_us or self._reboot_requested:
+        if t >= next_poll_us or t < poll_from_us or self._reboot_requested:
             self._next_gcs_poll_us = (t // GCS_POLL_PERIOD_US + 1) * GCS_POLL_PERIOD_US
-            socks = self.gcs.sockets()
-            try:
-                readable = select.select(socks, [], [], 0.0)[0] if socks else ()
-            except (OSError, ValueError):
-                readable = socks  # a socket closed under us; the polls notice
-            if readable:
-                self.gcs.poll()
+            self._poll_gcs()
             if self._reboot_requested:
                 self._reboot()
         return True
+
+    def _poll_gcs(self) -> None:
+        """Handle what the GCS sockets hold, if any is readable: one zero-timeout `poll` on a
+        poll object registered once. The GCS socket set changes only inside `gcs.poll()` (a
+        TCP client accepted or gone) or when a send finds a client gone (its closed socket
+        shows as POLLNVAL, which leads to `gcs.poll()`): registered again after each."""
+        poller = self._gcs_poller
+        if poller is None:
+            poller = self._gcs_poller = select.poll()
+            for sock in self.gcs.sockets():
+                try:
+                    poller.register(sock, select.POLLIN)
+                except (OSError, ValueError):
+                    continue  # closed under us; the next poll of the links notices
+        try:
+            ready = poller.poll(0)
+        except (OSError, ValueError):
+            ready = True
+        if ready:
+            self.gcs.poll()
+            self._gcs_poller = None
 
     def run_once(self, timeout_s: float = SELECT_TIMEOUT_S) -> None:
         self._ensure_sim()

@@ -11,7 +11,10 @@ Per-cycle work (`on_cycle`, 400 Hz) comes in two kinds: hooks that must see ever
 (`on_each_cycle`: telemetry filters, change detection) and hooks that act on a sim-time
 schedule (`on_due`: telemetry streams, 1 Hz reports, timers): those say when they next have
 something to do and are not called at all until then. On cycles where none is due only the
-every-cycle hooks run; otherwise all run in registration order, as they always did.
+every-cycle hooks run; otherwise all run in registration order, as they always did, with
+every link corked (`Link.cork`): what they send to every peer leaves in one datagram (or one
+TCP write) per link and peer instead of one per message, fewer system calls and fewer
+wake-ups of the ground stations.
 """
 
 from __future__ import annotations
@@ -123,13 +126,20 @@ class GcsEndpoint:
             for hook in self._cycle_hooks:
                 hook(frame)
             return
-        for entry in self._hooks:
-            due = entry[0]
-            if due is None:
-                entry[1](frame)
-            elif t >= due:
-                nxt = entry[1](frame)
-                entry[0] = NEVER_US if nxt is None else nxt
+        links = self.links
+        for link in links:  # what the hooks send to every peer goes out batched, per link
+            link.cork()
+        try:
+            for entry in self._hooks:
+                due = entry[0]
+                if due is None:
+                    entry[1](frame)
+                elif t >= due:
+                    nxt = entry[1](frame)
+                    entry[0] = NEVER_US if nxt is None else nxt
+        finally:
+            for link in links:
+                link.uncork()
         self._next_due_us = min((e[0] for e in self._hooks if e[0] is not None), default=NEVER_US)
 
     def idle_tick(self, wall_s: float) -> None:

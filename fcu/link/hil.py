@@ -123,6 +123,11 @@ WIRE_IDS = frozenset(w.id for w in (_W_SENSOR, _W_GPS, _W_TRUTH, _W_BATTERY, _W_
 _WIRE = {w.id: w for w in (_W_SENSOR, _W_GPS, _W_TRUTH, _W_BATTERY, _W_ESC, _W_ARRAY)}
 # HIL_SENSOR's wire order is its declaration order (8-byte time first, then the floats)
 assert list(_W_SENSOR.at.values()) == list(range(16))
+assert mavlink2.MAVLink_hil_sensor_message.unpacker.format == "<QfffffffffffffIB"
+#: HIL_SENSOR's time and 13 floats (the part `sensor_from` unpacks in place), then the flags.
+_SENSOR_HEAD = struct.Struct("<Q13f")
+_SENSOR_HEAD_LEN = _SENSOR_HEAD.size  # 60
+_SENSOR_FLAGS_END = _SENSOR_HEAD_LEN + 4
 _G = _W_GPS.at
 _GPS_FIELDS = itemgetter(*(_G[n] for n in ("time_usec", "fix_type", "lat", "lon", "alt", "eph",
                                            "epv", "vn", "ve", "vd",
@@ -206,7 +211,8 @@ class HilDecoder:
         """Take the payload of one whole, CRC-checked frame of a `WIRE_IDS` message (trimmed or
         not); return a frame when it completes one (HIL_SENSOR). Same result as `feed`."""
         if msg_id == HIL_SENSOR_ID:
-            return self._sensor_values(_W_SENSOR.unpack(_padded(payload, _W_SENSOR.size)))
+            v = _W_SENSOR.unpack(_padded(payload, _W_SENSOR.size))
+            return self._sensor_values(v, v[14])
         w = _WIRE[msg_id]
         if w is _W_ARRAY:
             raw = bytes(_padded(payload, w.size))
@@ -228,20 +234,32 @@ class HilDecoder:
             self._battery_values(v[_BAT_V : _BAT_V + 10], v[_BAT_I], v[_BAT_R])
         return None
 
+    def sensor_from(self, buf: bytearray, at: int, length: int) -> SensorFrame | None:
+        """`feed_payload(HIL_SENSOR_ID, buf[at:at + length])` without copying the payload out:
+        the time and the 13 floats are unpacked in place when the (trimmed) payload holds them
+        all, the rest of `buf` beyond the payload is not read. Same result as `feed_payload`."""
+        if length >= _SENSOR_HEAD_LEN:
+            flags_end = at + (length if length < _SENSOR_FLAGS_END else _SENSOR_FLAGS_END)
+            flags = int.from_bytes(buf[at + _SENSOR_HEAD_LEN : flags_end], "little")
+            return self._sensor_values(_SENSOR_HEAD.unpack_from(buf, at), flags)
+        v = _W_SENSOR.unpack(_padded(buf[at : at + length], _W_SENSOR.size))
+        return self._sensor_values(v, v[14])
+
     def _sensor(self, m: mavlink2.MAVLink_hil_sensor_message) -> SensorFrame | None:
         return self._sensor_values(
             (m.time_usec, m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro, m.xmag, m.ymag,
-             m.zmag, m.abs_pressure, m.diff_pressure, m.pressure_alt, m.temperature,
-             m.fields_updated)
+             m.zmag, m.abs_pressure, m.diff_pressure, m.pressure_alt, m.temperature),
+            m.fields_updated,
         )  # fmt: skip
 
-    def _sensor_values(self, v: tuple) -> SensorFrame | None:
-        """HIL_SENSOR fields in wire order (time_usec, xacc, ..., fields_updated[, id])."""
+    def _sensor_values(self, v: tuple, fields_updated: int) -> SensorFrame | None:
+        """HIL_SENSOR fields in wire order (time_usec, xacc, ..., temperature[, ...]) and
+        `fields_updated`."""
         # Runs every control cycle: finiteness tested value by value, no generators.
         isfinite = math.isfinite
         t = int(v[0])
         ax, ay, az, gx, gy, gz = v[1:7]
-        flags = int(v[14])
+        flags = int(fields_updated)
         if not (
             isfinite(ax)
             and isfinite(ay)

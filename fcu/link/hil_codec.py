@@ -58,11 +58,94 @@ def pack_frame(
     return frame + _CRC.pack(x25_crc(frame[1:], crc_extra))
 
 
+_BYTE = tuple(bytes((b,)) for b in range(256))  # CRC_EXTRA in the form `fastcrc` takes it
+
+
+def _payload_only(mav, crc_extra: int, payload: bytes, force_mavlink1: bool = False) -> bytes:
+    """Stands in for `MAVLink_message._pack` while `pack_message` runs: the packed payload."""
+    return payload
+
+
+def pack_message(msg: mavlink2.MAVLink_message, seq: int, sysid: int, compid: int) -> bytes:
+    """Any message as one unsigned MAVLink 2 frame: pymavlink's `msg.pack(mav)` bytes, at
+    about half its cost (the GCS links pack every telemetry message this way).
+
+    The payload comes from the message's own generated `pack` (its field order, types and
+    array handling), with `_pack` — pymavlink's framing: header object, CRC object,
+    bytearray copies — replaced for the call by one that hands the payload back; the framing
+    is `pack_frame`'s. The message's `_header`/`_msgbuf` are not updated (nothing reads them
+    on a sent message)."""
+    msg._pack = _payload_only
+    try:
+        payload = msg.pack(None)
+    finally:
+        del msg._pack
+    body = payload.rstrip(b"\x00") or payload[:1]
+    msg_id = msg._header.msgId  # not `msg.id`: a field of that name shadows it (STATUSTEXT)
+    frame = _HEADER.pack(
+        MAGIC_V2, len(body), 0, 0, seq, sysid, compid, msg_id & 0xFFFF, msg_id >> 16
+    ) + body  # fmt: skip
+    return frame + _CRC.pack(mcrf4xx(_BYTE[msg.crc_extra], mcrf4xx(frame[1:])))
+
+
 _ACTUATOR_EXTRA = bytes((_ACTUATOR.crc_extra,))
 _ACTUATOR_ID_LOW, _ACTUATOR_ID_HIGH = (
     HIL_ACTUATOR_CONTROLS_ID & 0xFFFF,
     HIL_ACTUATOR_CONTROLS_ID >> 16,
 )
+
+
+#: HIL_ACTUATOR_CONTROLS' full payload size (time_usec, flags, 16 controls, mode: 81 bytes).
+ACTUATOR_PAYLOAD_LEN = _ACTUATOR_STRUCT.size
+#: The quad's payload: 4 controls, the 12 unused ones zero (pad bytes, written as zeros).
+_ACTUATOR_QUAD_STRUCT = struct.Struct("<QQ4f48xB")
+assert _ACTUATOR_QUAD_STRUCT.size == ACTUATOR_PAYLOAD_LEN
+
+
+class ActuatorFramer:
+    """HIL_ACTUATOR_CONTROLS packed in place into one preallocated frame buffer, every cycle.
+
+    Why: the fcu sends one of these per 400 Hz cycle; packing into a reused buffer (one
+    `pack_into`, the header bytes written once, the CRC written in place) costs about half of
+    building the frame from new byte strings (`actuator_frame`). Same bytes as pymavlink's
+    `msg.pack(mav)` (tests/unit/fcu/test_hil_codec.py checks it frame by frame).
+    """
+
+    __slots__ = ("_buf", "_view")
+
+    def __init__(self, sysid: int, compid: int) -> None:
+        self._buf = bytearray(HEADER_LEN + ACTUATOR_PAYLOAD_LEN + CRC_LEN)
+        self._view = memoryview(self._buf)
+        _HEADER.pack_into(self._buf, 0, MAGIC_V2, ACTUATOR_PAYLOAD_LEN, 0, 0, 0, sysid, compid,
+                          _ACTUATOR_ID_LOW, _ACTUATOR_ID_HIGH)  # fmt: skip
+
+    def quad(
+        self, time_us: int, m0: float, m1: float, m2: float, m3: float, mode: int, flags: int,
+        seq: int,
+    ) -> memoryview:  # fmt: skip
+        """The frame for four (finite) motor commands: a view of the buffer, valid until the
+        next call."""
+        buf = self._buf
+        _ACTUATOR_QUAD_STRUCT.pack_into(buf, HEADER_LEN, time_us, flags, m0, m1, m2, m3, mode)
+        return self._seal(seq)
+
+    def controls(
+        self, time_us: int, controls: list[float], mode: int, flags: int, seq: int
+    ) -> memoryview:
+        """The frame for 16 controls (float32 on the wire): a view, valid until the next call."""
+        _ACTUATOR_STRUCT.pack_into(self._buf, HEADER_LEN, time_us, flags, *controls, mode)
+        return self._seal(seq)
+
+    def _seal(self, seq: int) -> memoryview:
+        """Trim the payload (MAVLink 2 truncation), set len and seq, write the CRC in place."""
+        buf, view = self._buf, self._view
+        end = HEADER_LEN + ACTUATOR_PAYLOAD_LEN
+        if buf[end - 1] == 0:  # mode 0 (disarmed): trailing zero bytes go, at least one stays
+            end = HEADER_LEN + (len(buf[HEADER_LEN:end].rstrip(b"\x00")) or 1)
+        buf[1] = end - HEADER_LEN
+        buf[4] = seq
+        _CRC.pack_into(buf, end, mcrf4xx(_ACTUATOR_EXTRA, mcrf4xx(view[1:end])))
+        return view[: end + CRC_LEN]
 
 
 def actuator_frame(

@@ -15,7 +15,8 @@ for everything that is not hot). The fcu loop reads it with `receive()` + `next_
   pymavlink link would parse it, and comes out through `decoder.feed` / `on_other(rx)`.
 
 The tap sees every frame in both directions, byte for byte; counters count as pymavlink's
-path counts. `send_actuator` packs HIL_ACTUATOR_CONTROLS without pymavlink.
+path counts. `send_actuator` packs HIL_ACTUATOR_CONTROLS without pymavlink, in place into one
+preallocated buffer (`fcu.link.hil_codec.ActuatorFramer`), and sends it from there.
 `poll()` (the `Link` interface: `Received` objects, all pymavlink) still works, but a caller
 uses either it or `receive`/`next_frame`, not both.
 """
@@ -32,8 +33,8 @@ from collections.abc import Callable
 from fastcrc.crc16 import mcrf4xx
 
 from fcu.core.sensors import SensorFrame
-from fcu.link.hil import WIRE_IDS, HilDecoder, actuator_message
-from fcu.link.hil_codec import CRC_EXTRA_BYTES, MAGIC_V2, actuator_frame
+from fcu.link.hil import HIL_SENSOR_ID, WIRE_IDS, HilDecoder, actuator_message
+from fcu.link.hil_codec import CRC_EXTRA_BYTES, MAGIC_V2, ActuatorFramer
 from fcu.link.transports import FrameTap, Received, StreamAddress, TcpClientLink, new_codec
 
 HIL_LOCKSTEP_FLAG = 1  # HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
@@ -83,6 +84,7 @@ class HilClientLink(TcpClientLink):
         self._seen = False  # a frame came from this connection's peer (its parser exists)
         self._peer_text = self.describe().removeprefix("tcp:")
         self.lean_frames = 0  # frames decoded or encoded by the lean codec (tests, bench)
+        self._framer = ActuatorFramer(sysid, compid)
 
     def connect(self, timeout_s: float = 1.0) -> bool:
         if not super().connect(timeout_s):
@@ -193,43 +195,53 @@ class HilClientLink(TcpClientLink):
     def _walk(self, decoder: HilDecoder) -> SensorFrame | None:
         """Decode whole, clean MAVLink 2 frames from `_start` on, up to the first HIL_SENSOR
         (its frame is returned). Stops early at anything else, with `_start` on that byte; a
-        clean frame of a message the decoder does not take goes to pymavlink (`_pending`)."""
-        buf, view, crc_extra = self._buf, self._view, CRC_EXTRA_BYTES
+        clean frame of a message the decoder does not take goes to pymavlink (`_pending`).
+        HIL_SENSOR (every cycle) is unpacked straight from the buffer; the counters are
+        written once per walk."""
+        buf, view, crc_extra, tap = self._buf, self._view, CRC_EXTRA_BYTES, self.tap
         i, end = self._start, self._end
+        frame = None
+        frames = nbytes = 0
         # MAVLink 2: a 10-byte header (magic, len, incompat, compat, seq, sysid, compid, 3-byte
         # msgid), the payload, a 2-byte CRC; `len` is buf[i + 1]
         while i + 10 <= end:
             if buf[i] != MAGIC_V2 or buf[i + 2] != 0:
-                return None
+                break
             fend = i + buf[i + 1] + 12
             if fend > end:
-                return None  # the rest of this frame is still on its way
+                break  # the rest of this frame is still on its way
             msg_id = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
             extra = crc_extra.get(msg_id)
             if extra is None or mcrf4xx(extra, mcrf4xx(view[i + 1 : fend - 2])) != (
                 buf[fend - 2] | (buf[fend - 1] << 8)
             ):
-                return None
+                break
             self._start = fend
             if msg_id not in WIRE_IDS:  # one whole frame of another message: pymavlink
                 self._pymavlink(bytes(view[i:fend]))
-                return None
+                break
             if not self._seen:
                 self._seen = True
                 if self.remote not in self._parsers:
                     self._parsers[self.remote] = new_codec(self._sysid, self._compid)
                 self.counters.peers_seen.add(self._peer_text)
-            counters = self.counters
-            counters.rx_bytes += fend - i
-            counters.rx_frames += 1
-            self.lean_frames += 1
-            if self.tap is not None:
-                self.tap(self.name, "rx", self._peer_text, bytes(view[i:fend]))
-            frame = decoder.feed_payload(msg_id, view[i + 10 : fend - 2])
-            if frame is not None:
-                return frame
+            frames += 1
+            nbytes += fend - i
+            if tap is not None:
+                tap(self.name, "rx", self._peer_text, bytes(view[i:fend]))
+            if msg_id == HIL_SENSOR_ID:
+                frame = decoder.sensor_from(buf, i + 10, fend - i - 12)
+                if frame is not None:
+                    break
+            else:
+                decoder.feed_payload(msg_id, view[i + 10 : fend - 2])
             i = fend
-        return None
+        if frames:
+            counters = self.counters
+            counters.rx_bytes += nbytes
+            counters.rx_frames += frames
+            self.lean_frames += frames
+        return frame
 
     def _clean_start(self) -> bool:
         """True if the bytes at `_start` can still become a clean MAVLink 2 frame."""
@@ -243,7 +255,8 @@ class HilClientLink(TcpClientLink):
 
     # -- sending -----------------------------------------------------------------------------
     def send_actuator(self, time_us: int, motors, armed: bool) -> None:
-        """HIL_ACTUATOR_CONTROLS answering the sensor frame of `time_us` (lockstep flag set)."""
+        """HIL_ACTUATOR_CONTROLS answering the sensor frame of `time_us` (lockstep flag set),
+        packed in place (`ActuatorFramer`) and sent from that buffer."""
         sock = self._sock
         if sock is None:
             return
@@ -251,17 +264,33 @@ class HilClientLink(TcpClientLink):
             self.send(actuator_message(time_us, motors, armed))
             return
         enc = self._encoder
-        raw = actuator_frame(
-            time_us,
-            actuator_controls(motors),
-            ARMED_MODE_FLAG if armed else 0,
-            HIL_LOCKSTEP_FLAG,
-            enc.seq,
-            self._sysid,
-            self._compid,
-        )
-        enc.seq = (enc.seq + 1) % 256
-        self.send_raw(raw)
+        seq = enc.seq
+        mode = ARMED_MODE_FLAG if armed else 0
+        if len(motors) == 4:  # a quad: every cycle
+            m0, m1, m2, m3 = motors
+            isfinite = math.isfinite
+            if isfinite(m0) and isfinite(m1) and isfinite(m2) and isfinite(m3):
+                raw = self._framer.quad(time_us, m0, m1, m2, m3, mode, HIL_LOCKSTEP_FLAG, seq)
+            else:
+                raw = self._framer.controls(
+                    time_us, actuator_controls(motors), mode, HIL_LOCKSTEP_FLAG, seq
+                )
+        else:
+            raw = self._framer.controls(
+                time_us, actuator_controls(motors), mode, HIL_LOCKSTEP_FLAG, seq
+            )
+        enc.seq = (seq + 1) & 0xFF
+        try:
+            sock.sendall(raw)
+        except OSError as exc:
+            if exc.errno not in (errno.EPIPE, errno.ECONNRESET):
+                self.counters.tx_errors += 1
+            self.disconnect()
+            return
+        self.lean_frames += 1
+        self.counters.tx_frames += 1
+        if self.tap is not None:
+            self.tap(self.name, "tx", self._peer_text, bytes(raw))
 
     def send_raw(self, raw: bytes) -> None:
         """Send one already packed frame (counted and tapped like `send`)."""

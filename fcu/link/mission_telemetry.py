@@ -19,7 +19,6 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from fcu.core.estimator.geodesy import ne_m_to_lla
 from fcu.core.geometry import quat_to_euler
-from fcu.core.sensors import SensorFrame, TruthSample
 from fcu.link.telemetry import S_FENCE, TelemetrySource
 
 _M = mavlink2
@@ -47,13 +46,6 @@ def mission_current_message(autopilot) -> mavlink2.MAVLink_message:
 
 class MissionTelemetrySource(TelemetrySource):
     """TelemetrySource plus mission, fence, position-target and sim-truth messages."""
-
-    truth: TruthSample | None = None
-
-    def on_frame(self, frame: SensorFrame, outputs) -> None:
-        super().on_frame(frame, outputs)
-        if frame.truth is not None:
-            self.truth = frame.truth
 
     def sim_state(self):
         t = self.truth

@@ -21,7 +21,14 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from fcu.core.geometry import quat_from_euler
-from fcu.core.sensors import BaroSample, GpsSample, ImuSample, MagSample, SensorFrame
+from fcu.core.sensors import (
+    BaroSample,
+    GpsSample,
+    ImuSample,
+    MagSample,
+    SensorFrame,
+    TruthSample,
+)
 from fcu.core.status import MotorOutputs, VehicleStatus
 from fcu.link.heartbeat import FIRMWARE_VERSION, heartbeat_message
 
@@ -116,37 +123,58 @@ class VibrationEstimate:
         self._a_floor = self._a_var = 0.0
 
     def update(self, imu: ImuSample) -> None:
-        t = imu.time_us
-        dt = 0.0025 if self._last_us is None else max(1e-4, min(0.05, (t - self._last_us) * 1e-6))
-        self._last_us = t
-        if dt != self._dt:  # the coefficients of the usual fixed step, computed once
-            self._dt = dt
-            self._a_floor = dt / (dt + 1.0 / (2 * math.pi * 5.0))
-            self._a_var = dt / (dt + 1.0 / (2 * math.pi * 2.0))
+        self.update_many((imu,))
+
+    def update_many(self, samples) -> None:
+        """Filter IMU samples in order (the same arithmetic, sample by sample, as `update`)."""
+        floor, var, clip = self._floor, self._var, self.CLIP_M_S2
+        fx, fy, fz = floor
+        vx, vy, vz = var
+        last_us, step_dt = self._last_us, self._dt
         a_floor, a_var = self._a_floor, self._a_var
-        floor, var = self._floor, self._var
-        # the three axes spelled out (400 Hz): same arithmetic as a loop over them
-        ax, ay, az = imu.accel_frd_m_s2
-        fx = floor[0] = floor[0] + a_floor * (ax - floor[0])
-        fy = floor[1] = floor[1] + a_floor * (ay - floor[1])
-        fz = floor[2] = floor[2] + a_floor * (az - floor[2])
-        dx, dy, dz = ax - fx, ay - fy, az - fz
-        var[0] += a_var * (dx * dx - var[0])
-        var[1] += a_var * (dy * dy - var[1])
-        var[2] += a_var * (dz * dz - var[2])
-        clip = self.CLIP_M_S2
-        if abs(ax) > clip or abs(ay) > clip or abs(az) > clip:
-            for i, a in enumerate((ax, ay, az)):
-                if abs(a) > clip:
-                    self.clipping[i] += 1
+        for imu in samples:
+            t = imu.time_us
+            dt = 0.0025 if last_us is None else max(1e-4, min(0.05, (t - last_us) * 1e-6))
+            last_us = t
+            if dt != step_dt:  # the coefficients of the usual fixed step, computed once
+                step_dt = dt
+                a_floor = dt / (dt + 1.0 / (2 * math.pi * 5.0))
+                a_var = dt / (dt + 1.0 / (2 * math.pi * 2.0))
+            # the three axes spelled out (400 Hz): same arithmetic as a loop over them
+            ax, ay, az = imu.accel_frd_m_s2
+            fx = fx + a_floor * (ax - fx)
+            fy = fy + a_floor * (ay - fy)
+            fz = fz + a_floor * (az - fz)
+            dx, dy, dz = ax - fx, ay - fy, az - fz
+            vx += a_var * (dx * dx - vx)
+            vy += a_var * (dy * dy - vy)
+            vz += a_var * (dz * dz - vz)
+            if abs(ax) > clip or abs(ay) > clip or abs(az) > clip:
+                for i, a in enumerate((ax, ay, az)):
+                    if abs(a) > clip:
+                        self.clipping[i] += 1
+        floor[0], floor[1], floor[2] = fx, fy, fz
+        var[0], var[1], var[2] = vx, vy, vz
+        self._last_us, self._dt = last_us, step_dt
+        self._a_floor, self._a_var = a_floor, a_var
 
     @property
     def vibe_m_s2(self) -> tuple[float, float, float]:
         return tuple(math.sqrt(max(0.0, v)) for v in self._var)  # type: ignore[return-value]
 
 
+#: Frames `TelemetrySource` holds before it catches up without being asked (1 s at 400 Hz).
+FRAME_BACKLOG = 400
+
+
 class TelemetrySource:
-    """Everything the telemetry messages are built from; refreshed once per control cycle."""
+    """Everything the telemetry messages are built from; fed once per control cycle.
+
+    `on_frame` only queues the frame (400 Hz); the latest samples and the vibration filter
+    catch up on the queued frames, in order, when a message is built from them (a few times
+    a second) or when `FRAME_BACKLOG` frames wait: the same values as updating every cycle,
+    one loop instead of a dozen attribute writes per cycle.
+    """
 
     def __init__(self, autopilot, *, sysid: int, pid_mask: Callable[[], int] | None = None) -> None:
         self.autopilot = autopilot
@@ -154,11 +182,13 @@ class TelemetrySource:
         #: GCS_PID_MASK source (ArduCopter default 0 = no PID_TUNING); read when due.
         self.pid_mask = pid_mask or (lambda: 0)
         self.time_us = 0
-        self.imu: ImuSample | None = None
-        self.baro: BaroSample | None = None
-        self.mag: MagSample | None = None
-        self.gps: GpsSample | None = None
-        self.vibration = VibrationEstimate()
+        self._imu: ImuSample | None = None
+        self._baro: BaroSample | None = None
+        self._mag: MagSample | None = None
+        self._gps: GpsSample | None = None
+        self._truth: TruthSample | None = None
+        self._vibration = VibrationEstimate()
+        self._frames: list[SensorFrame] = []  # fed, not caught up yet
         self.outputs: MotorOutputs | None = None
         self.esc_rpm: tuple[float, ...] | None = None
         self._status: VehicleStatus | None = None
@@ -166,16 +196,65 @@ class TelemetrySource:
 
     def on_frame(self, frame: SensorFrame, outputs: MotorOutputs | None) -> None:
         self.time_us = frame.time_us
-        self.imu = frame.imu
-        self.vibration.update(frame.imu)
-        if frame.baro is not None:
-            self.baro = frame.baro
-        if frame.mag is not None:
-            self.mag = frame.mag
-        if frame.gps is not None:
-            self.gps = frame.gps
+        frames = self._frames
+        frames.append(frame)
         if outputs is not None:
             self.outputs = outputs
+        if len(frames) >= FRAME_BACKLOG:
+            self._catch_up()
+
+    def _catch_up(self) -> None:
+        """Apply the queued frames in order: latest samples, vibration filter."""
+        frames = self._frames
+        if not frames:
+            return
+        self._vibration.update_many([f.imu for f in frames])
+        self._imu = frames[-1].imu
+        baro, mag, gps, truth = self._baro, self._mag, self._gps, self._truth
+        for f in frames:
+            if f.baro is not None:
+                baro = f.baro
+            if f.mag is not None:
+                mag = f.mag
+            if f.gps is not None:
+                gps = f.gps
+            if f.truth is not None:
+                truth = f.truth
+        self._baro, self._mag, self._gps, self._truth = baro, mag, gps, truth
+        frames.clear()
+
+    @property
+    def imu(self) -> ImuSample | None:
+        """The latest IMU sample."""
+        self._catch_up()
+        return self._imu
+
+    @property
+    def baro(self) -> BaroSample | None:
+        """The latest barometer sample (frames without one keep the previous)."""
+        self._catch_up()
+        return self._baro
+
+    @property
+    def mag(self) -> MagSample | None:
+        self._catch_up()
+        return self._mag
+
+    @property
+    def gps(self) -> GpsSample | None:
+        self._catch_up()
+        return self._gps
+
+    @property
+    def truth(self) -> TruthSample | None:
+        """The sim's latest ground truth (HIL_STATE_QUATERNION), for SIM_STATE."""
+        self._catch_up()
+        return self._truth
+
+    @property
+    def vibration(self) -> VibrationEstimate:
+        self._catch_up()
+        return self._vibration
 
     @property
     def status(self) -> VehicleStatus:

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from fcu.link.hil_codec import pack_message
 from fcu.link.signing import (
     SETUP_SIGNING_ID,
     SigningState,
@@ -39,6 +40,9 @@ StreamAddress = Peer | str
 FrameTap = Callable[[str, str, str, bytes], None]
 
 _RECV_BYTES = 65536
+#: Largest datagram a corked UDP link sends (several whole frames): within an Ethernet MTU, and
+#: within the 2 KiB receive buffer of MAVSDK's UDP connection.
+MAX_DATAGRAM_BYTES = 1400
 
 
 @dataclass(slots=True)
@@ -96,6 +100,7 @@ class Link:
         self.tap = tap
         self.signing: SigningState | None = None  # set by SigningProtocol; never on the HIL link
         self.link_id = 0  # MAVLink 2 signature link id of this link
+        self._corked: list[bytes] | None = None  # frames held back by `cork()`, packed
 
     def set_signing(self, state: SigningState | None, link_id: int) -> None:
         """Sign everything sent and gate everything received with `state` (None: off)."""
@@ -153,18 +158,37 @@ class Link:
             self.counters.rx_replay += 1
 
     def _pack(self, msg: mavlink2.MAVLink_message) -> bytes:
+        enc = self._encoder
         signing = self.signing
-        if signing is None:
-            raw = msg.pack(self._encoder)
+        if signing is None:  # pymavlink's bytes, framed lean (`pack_message`)
+            raw = pack_message(msg, enc.seq, enc.srcSystem, enc.srcComponent)
         else:
-            raw = signing.sign(msg, self._encoder, self.link_id)
-        self._encoder.seq = (self._encoder.seq + 1) % 256  # pymavlink counts only in send()
+            raw = signing.sign(msg, enc, self.link_id)
+        enc.seq = (enc.seq + 1) % 256  # pymavlink counts only in send()
         return raw
 
     def _sent(self, peer: Peer, raw: bytes) -> None:
         self.counters.tx_frames += 1
         if self.tap is not None:
             self.tap(self.name, "tx", _peer_str(peer), raw)
+
+    # -- batching ----------------------------------------------------------------------------
+    def cork(self) -> None:
+        """Hold back what is sent to every peer (packed at once, in order) until `uncork()`,
+        which sends it in as few writes as possible: one datagram per peer (up to
+        `MAX_DATAGRAM_BYTES`) instead of one per message. Sends to one peer go at once."""
+        if self._corked is None:
+            self._corked = []
+
+    def uncork(self) -> None:
+        """Send what `cork()` held back (nothing to do if nothing was sent meanwhile)."""
+        frames, self._corked = self._corked, None
+        if frames:
+            self._send_frames(frames)
+
+    def _send_frames(self, frames: list[bytes]) -> None:
+        """Send packed frames to every peer (transports that batch override this)."""
+        raise NotImplementedError
 
     # -- interface -------------------------------------------------------------------------
     def poll(self) -> list[Received]:
@@ -235,6 +259,9 @@ class UdpOutLink(Link):
 
     def send(self, msg: mavlink2.MAVLink_message, peer: Peer | None = None) -> None:
         raw = self._pack(msg)
+        if peer is None and self._corked is not None:
+            self._corked.append(raw)
+            return
         for p in self._peers if peer is None else (peer,):
             try:
                 self._sock.sendto(raw, p)
@@ -242,6 +269,31 @@ class UdpOutLink(Link):
                 self.counters.tx_errors += 1
                 continue
             self._sent(p, raw)
+
+    def _send_frames(self, frames: list[bytes]) -> None:
+        """Whole frames, several per datagram (MAVLink over UDP allows it; ArduPilot does it),
+        each datagram at most `MAX_DATAGRAM_BYTES` (a frame is never split)."""
+        chunks: list[list[bytes]] = []
+        chunk: list[bytes] = []
+        size = 0
+        for raw in frames:
+            if chunk and size + len(raw) > MAX_DATAGRAM_BYTES:
+                chunks.append(chunk)
+                chunk, size = [], 0
+            chunk.append(raw)
+            size += len(raw)
+        chunks.append(chunk)
+        datagrams = [(c, c[0] if len(c) == 1 else b"".join(c)) for c in chunks]
+        sendto, counters = self._sock.sendto, self.counters
+        for p in self._peers:
+            for chunk, data in datagrams:
+                try:
+                    sendto(data, p)
+                except OSError:  # nobody listening yet or buffer full: the datagram is lost
+                    counters.tx_errors += len(chunk)
+                    continue
+                for raw in chunk:
+                    self._sent(p, raw)
 
     def fileno_list(self) -> list[socket.socket]:
         return [self._sock]
@@ -343,29 +395,48 @@ class TcpServerLink(Link):
         if not self._clients:
             return
         raw = self._pack(msg)
-        targets = list(self._clients.items()) if peer is None else [(peer, self._clients.get(peer))]
-        for p, sock in targets:
-            if sock is None:
-                continue
-            pending = self._backlog.get(p)
-            if pending and not self._flush(p, sock):
-                if p not in self._clients:
-                    continue  # the flush found it gone
-                if len(pending) + len(raw) > TCP_BACKLOG_BYTES:
-                    self.counters.tx_errors += 1  # too far behind: this frame is lost, whole
-                    continue
-                pending += raw
+        if peer is None:
+            if self._corked is not None:
+                self._corked.append(raw)
+                return
+            for p, sock in list(self._clients.items()):
+                self._send_to(p, sock, raw, (raw,))
+            return
+        sock = self._clients.get(peer)
+        if sock is not None:
+            self._send_to(peer, sock, raw, (raw,))
+
+    def _send_frames(self, frames: list[bytes]) -> None:
+        """Whole frames to every client, one write each (the stream does not care)."""
+        if not self._clients:
+            return
+        data = frames[0] if len(frames) == 1 else b"".join(frames)
+        for p, sock in list(self._clients.items()):
+            self._send_to(p, sock, data, frames)
+
+    def _send_to(self, p: Peer, sock: socket.socket, data: bytes, frames) -> None:
+        """`data` (the whole `frames`, in order) to one client, now or from its backlog."""
+        pending = self._backlog.get(p)
+        if pending and not self._flush(p, sock):
+            if p not in self._clients:
+                return  # the flush found it gone
+            if len(pending) + len(data) > TCP_BACKLOG_BYTES:
+                self.counters.tx_errors += len(frames)  # too far behind: these frames are lost
+                return
+            pending += data
+            for raw in frames:
                 self._sent(p, raw)
-                continue
-            try:
-                n = sock.send(raw)
-            except (BlockingIOError, InterruptedError):
-                n = 0
-            except OSError:
-                self._drop(p)
-                continue
-            if n < len(raw):  # the rest waits, in order, for the next send or poll
-                self._backlog.setdefault(p, bytearray()).extend(raw[n:])
+            return
+        try:
+            n = sock.send(data)
+        except (BlockingIOError, InterruptedError):
+            n = 0
+        except OSError:
+            self._drop(p)
+            return
+        if n < len(data):  # the rest waits, in order, for the next send or poll
+            self._backlog.setdefault(p, bytearray()).extend(data[n:])
+        for raw in frames:
             self._sent(p, raw)
 
     def fileno_list(self) -> list[socket.socket]:

@@ -21,7 +21,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from fcu.link.hil import WIRE_IDS, HilDecoder, actuator_message
-from fcu.link.hil_codec import actuator_frame, x25_crc
+from fcu.link.hil_codec import actuator_frame, pack_message, x25_crc
 from fcu.link.hil_transport import HilClientLink, actuator_controls
 from fcu.link.transports import Link
 from tests.fuzz.mutators import FrameMutator
@@ -288,6 +288,100 @@ def test_actuator_frame_is_pymavlinks_bytes(motors, armed, seq):
     want = actuator_message(123456789, motors, armed).pack(mav)
     got = actuator_frame(123456789, actuator_controls(motors), 128 if armed else 0, 1, seq, 1, 1)
     assert got == want
+
+
+class _CapturingSocket:
+    """Stands in for the sim socket: keeps every `sendall` as bytes."""
+
+    def __init__(self) -> None:
+        self.sent: list[bytes] = []
+
+    def sendall(self, data) -> None:
+        self.sent.append(bytes(data))
+
+
+def test_send_actuator_packed_in_place_is_pymavlinks_bytes_over_many_frames():
+    """2000 cycles through the real `send_actuator` (one reused frame buffer): every frame equals
+    pymavlink's, whatever came before it in the buffer (armed/disarmed, trimmed or full payloads,
+    zero, negative, -0.0 and non-finite commands, 4 or 1..20 motors, sequence wrap-around)."""
+    rng = np.random.default_rng(20261215)
+    link = HilClientLink("hil", REMOTE, 7, 1)
+    sock = _CapturingSocket()
+    link._sock = sock  # type: ignore[assignment]
+    tapped: list[bytes] = []
+    link.tap = lambda name, direction, peer, raw: tapped.append(raw)
+    mav = mavlink2.MAVLink(None, srcSystem=7, srcComponent=1)
+    specials = [0.0, -0.0, 1.0, -1.0, 1e-40, NAN, math.inf, -math.inf, 3.4e38]
+    want = []
+    for i in range(2000):
+        count = 4 if rng.random() < 0.7 else int(rng.integers(1, 21))
+        kind = rng.random()
+        if kind < 0.25:
+            motors = (0.0,) * count  # disarmed idle: the payload trims into the flags
+        elif kind < 0.4:
+            motors = tuple(float(rng.choice(specials)) for _ in range(count))
+        else:
+            motors = tuple(float(v) for v in rng.uniform(-0.2, 1.2, count))
+        armed = bool(rng.random() < 0.6)
+        time_us = int(rng.integers(0, 2**63 - 1)) if i % 7 == 0 else 2500 * i
+        mav.seq = i % 256
+        want.append(actuator_message(time_us, motors, armed).pack(mav))
+        link.send_actuator(time_us, motors, armed)
+    assert sock.sent == want
+    assert tapped == want and all(type(raw) is bytes for raw in tapped)
+    assert link.counters.tx_frames == 2000 and link.lean_frames == 2000
+    assert {len(raw) for raw in want} >= {12 + 81, 12 + 9}  # full and trimmed payloads both seen
+
+
+def _random_message(cls, rng: np.random.Generator, zeros: bool):
+    """An instance of any pymavlink message class with random (or all-zero) field values."""
+    args = []
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))  # wire order
+    for name, ftype in zip(cls.fieldnames, cls.fieldtypes, strict=True):
+        length = lengths[name]
+
+        def one(ftype=ftype):
+            if zeros:
+                return 0.0 if ftype in ("float", "double") else 0
+            if ftype in ("float", "double"):
+                return float(rng.choice([0.0, -0.0, 1.5, -3.25e5, float(rng.normal())]))
+            bits = int(ftype.removeprefix("u").removeprefix("int").removesuffix("_t") or 8)
+            if ftype.startswith("u") or ftype == "char":
+                return int(rng.integers(0, 2 ** min(bits, 63)))
+            return int(rng.integers(-(2 ** (bits - 1)), 2 ** (bits - 1)))
+
+        if ftype == "char" and not length:  # one character
+            args.append(b"\x00" if zeros else bytes([int(rng.integers(32, 127))]))
+        elif ftype == "char":
+            text = bytes(int(c) for c in rng.integers(32, 127, int(rng.integers(0, length + 1))))
+            args.append(b"" if zeros else text)
+        elif length:
+            args.append([one() for _ in range(length)])
+        else:
+            args.append(one())
+    return cls(*args)
+
+
+def test_gcs_links_pack_every_message_as_pymavlink_does():
+    """`pack_message` (the GCS links' unsigned framing) equals pymavlink's `msg.pack(mav)` for
+    every message of both dialects the fcu sends from (ardupilotmega, all), random and all-zero
+    fields (trimmed payloads), any seq."""
+    from pymavlink.dialects.v20 import all as mavlink_all
+
+    rng = np.random.default_rng(7)
+    checked = 0
+    classes = {**mavlink2.mavlink_map, **mavlink_all.mavlink_map}.values()
+    for cls in classes:
+        for k in range(4):
+            msg = _random_message(cls, rng, zeros=k == 0)
+            seq, sysid, compid = (int(v) for v in rng.integers(0, 256, 3))
+            mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+            mav.seq = seq
+            got = pack_message(msg, seq, sysid, compid)
+            assert got == msg.pack(mav), cls.__name__
+            assert got == pack_message(msg, seq, sysid, compid)  # the message is left as it was
+            checked += 1
+    assert checked == 4 * len(classes) > 1000
 
 
 def test_x25_crc_is_mavlinks():

@@ -146,6 +146,28 @@ def test_gcs_is_served_on_a_sim_time_grid_while_frames_come_and_at_once_when_hel
     assert runtime._sim_streaming and runtime.cycles == 13
 
 
+def test_gcs_is_served_at_once_when_sim_time_goes_back_on_the_same_link(stack):
+    """A sim that starts its clock again without reconnecting: the poll grid belongs to the old
+    clock, so the GCS is looked at on the first frame of the new one, not 60 ms later."""
+    runtime, sim, gcs = stack
+    fcu_port = runtime.gcs.links[0].local_address
+    ask = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
+    t = 0
+    for _ in range(24):  # 60 ms of sim time: the next grid point is 70 ms
+        t += FRAME_US
+        _step(runtime, sim, t)
+    _param_values(gcs, "ATC_RAT_RLL_P")  # drain the telemetry so far
+    gcs.sendto(
+        _M.MAVLink_param_request_read_message(1, 1, b"ATC_RAT_RLL_P", -1).pack(ask), fcu_port
+    )
+    sim.sensor(FRAME_US)  # the sim's clock starts again at 2.5 ms
+    cycles = runtime.cycles
+    while runtime.cycles == cycles:
+        runtime.run_once(timeout_s=1.0)
+    assert sim.answer().time_usec == FRAME_US and runtime.sim_time_us == FRAME_US
+    assert _param_values(gcs, "ATC_RAT_RLL_P") == 1
+
+
 def test_sim_closing_the_link_drops_to_the_reconnect_path(stack):
     runtime, sim, _gcs = stack
     _step(runtime, sim, FRAME_US)

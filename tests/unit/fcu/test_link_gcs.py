@@ -496,3 +496,39 @@ def test_streams_keep_their_rates_with_cycles_skipped_between_sends(fcu):
     fcu.clear()
     fcu.run_s(0.5)
     assert fcu.of_type("ATTITUDE") == [] and fcu.of_type("GLOBAL_POSITION_INT")  # others go on
+
+
+def test_default_stream_rates_hold_and_frames_leave_batched_in_whole_frame_datagrams(fcu):
+    """Over 10 s of sim time every streamed message comes at its group's default rate, exactly
+    (the scheduler's phase is kept), HEARTBEAT at 1 Hz; what is due on one cycle leaves in one
+    datagram per link (several whole frames, never a frame split, at most MAX_DATAGRAM_BYTES)."""
+    from fcu.link.transports import MAX_DATAGRAM_BYTES
+
+    fcu.clear()
+    datagrams: list[bytes] = []
+    for k in range(4000):  # 10 s of 400 Hz cycles
+        fcu.t_us += FRAME_US
+        fcu.runtime.run_cycle(frame_at(fcu.t_us))
+        if k % 40 == 39 or k == 3999:
+            while True:
+                try:
+                    datagrams.append(fcu.gcs_sock.recv(65536))
+                except BlockingIOError:
+                    break
+    counts: dict[str, int] = {}
+    frames_per_datagram = []
+    for data in datagrams:
+        parser = mavlink_all.MAVLink(None)  # fresh per datagram: no frame spans two of them
+        msgs = parser.parse_buffer(data) or []
+        assert sum(len(m.get_msgbuf()) for m in msgs) == len(data) <= MAX_DATAGRAM_BYTES
+        frames_per_datagram.append(len(msgs))
+        for m in msgs:
+            counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
+    streamed = {name: n for name, n in counts.items() if name not in ("HEARTBEAT", "STATUSTEXT")}
+    assert {"ATTITUDE", "GLOBAL_POSITION_INT", "SYS_STATUS", "VFR_HUD", "RAW_IMU"} <= set(streamed)
+    for name, n in streamed.items():
+        assert n == 10_000_000 // default_interval_us(name), name
+    assert counts["HEARTBEAT"] == 10
+    assert counts["ATTITUDE"] == 100 and counts["GLOBAL_POSITION_INT"] == 40
+    assert max(frames_per_datagram) >= 10  # the 2 Hz groups and the 10 Hz one, together
+    assert len(datagrams) < sum(counts.values()) / 4

@@ -65,20 +65,23 @@ class RecordingTap:
     """Feeds the flight recorder from the links and the control loop (sim time stamps).
 
     `frame` runs for every MAVLink frame on every link (tens of thousands per wall second at
-    25x real time), so it is one call into the recorder's `mavlink` (bound once here), which
-    only queues the bytes. `cycle` runs every control cycle and does its work at the rates of
-    the records only: truth when the sim sent one (100 Hz), internals every
-    `INTERNALS_PERIOD_US` of sim time.
+    25x real time): with a `FlightRecorder` it is the recorder's own `frame_writer` (a dict
+    lookup, a header pack and a list append, ~0.5 µs), otherwise one call into `mavlink`.
+    `cycle` runs every control cycle and does its work at the rates of the records only:
+    truth when the sim sent one (100 Hz), internals every `INTERNALS_PERIOD_US` of sim time.
+
+    A `FlightRecorder` builds /sim/truth itself from the HIL link's frames, which it records
+    anyway (`truth_from_link`: the sim's TRUTH array and HIL_STATE_QUATERNION); then `cycle`
+    only announces home. Internals go as one snapshot (`internals`: one orjson call, split
+    into topics by the recorder's worker). A `RecorderTee` (--foxglove) has neither, and gets
+    truth and per-topic internals from here as before.
     """
 
-    def __init__(self, recorder, runtime_time) -> None:
-        from fcu.link.hil import TRUTH_GROUPS  # the truth array layout, read once
+    def __init__(self, recorder, runtime_time, hil_link: str = "hil") -> None:
+        from fcu.link.hil import TRUTH_ARRAY_NAME, TRUTH_GROUPS  # the truth array layout
 
         self.recorder = recorder
         self._mavlink = recorder.mavlink
-        # one snapshot for all internals topics when the recorder takes it (a RecorderTee does
-        # not: then one `controller` call per topic)
-        self._controllers = getattr(recorder, "controllers", None)
         self._now_us = runtime_time
         self._next_internals_us = 0
         self._truth_origin: tuple[float, float, float] | None = None
@@ -90,6 +93,26 @@ class RecordingTap:
             at += size
         self._truth_layout = tuple(layout)
         self._truth_len = at
+        # What the recorder offers (a RecorderTee or another recorder may lack each of them).
+        writer = getattr(recorder, "frame_writer", None)
+        self._tick = getattr(recorder, "tick", None) if writer is not None else None
+        if writer is not None:
+            self.frame = writer(runtime_time, self._failed)  # type: ignore[method-assign]
+        self._internals = getattr(recorder, "internals", None)
+        # one snapshot for all internals topics when the recorder takes it (a RecorderTee does
+        # not: then one `controller` call per topic)
+        self._controllers = getattr(recorder, "controllers", None)
+        self._truth_by_recorder = False
+        truth_from_link = getattr(recorder, "truth_from_link", None)
+        if truth_from_link is not None:
+            truth_from_link(hil_link, TRUTH_GROUPS, TRUTH_ARRAY_NAME)
+            self._truth_by_recorder = True
+
+    @property
+    def truth_by_recorder(self) -> bool:
+        """True when the recorder builds /sim/truth from the HIL frames: `cycle` then needs to
+        know only whether a truth array came, not its values."""
+        return self._truth_by_recorder
 
     def _truth_values(self, data) -> dict[str, object]:
         """The sim's truth array split into named groups, as `decode_truth_array` does, with
@@ -114,21 +137,21 @@ class RecordingTap:
         t = frame.time_us
         truth = frame.truth
         try:
+            if self._tick is not None:
+                self._tick()  # ships the frames `frame_writer` queued, when due
             if truth is not None and self._truth_origin is None:
                 self._truth_origin = (truth.lat_deg, truth.lon_deg, truth.alt_amsl_m)
                 self.recorder.set_home(*self._truth_origin)
             if truth_array is not None:
-                # The sim's full truth (forces, moments, rotor speeds) when it sends it.
-                values = self._truth_values(truth_array[1])
-                if truth is not None:
-                    values.update(
-                        lat_deg=truth.lat_deg, lon_deg=truth.lon_deg, alt_amsl_m=truth.alt_amsl_m
-                    )
-                self.recorder.truth(truth_array[0], values)
+                # The sim's full truth (forces, moments, rotor speeds) when it sends it; the
+                # recorder may take it from the HIL frames itself.
+                if not self._truth_by_recorder:
+                    values = self._truth_values(truth_array[1])
+                    if truth is not None:
+                        values.update(lat_deg=truth.lat_deg, lon_deg=truth.lon_deg,
+                                      alt_amsl_m=truth.alt_amsl_m)  # fmt: skip
+                    self.recorder.truth(truth_array[0], values)
             elif truth is not None:
-                if self._truth_origin is None:
-                    self._truth_origin = (truth.lat_deg, truth.lon_deg, truth.alt_amsl_m)
-                    self.recorder.set_home(*self._truth_origin)
                 lat0, lon0, alt0 = self._truth_origin
                 n, e = lla_to_ne_m(truth.lat_deg, truth.lon_deg, lat0, lon0)
                 values = {
@@ -146,6 +169,9 @@ class RecordingTap:
                 self.recorder.truth(t, values)
             if t >= self._next_internals_us:
                 self._next_internals_us = t + INTERNALS_PERIOD_US
+                if self._internals is not None:
+                    self._internals(t, autopilot.internals())
+                    return
                 topics = _internals_topics(autopilot.internals())
                 if self._controllers is not None:
                     self._controllers(t, topics)

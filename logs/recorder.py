@@ -7,10 +7,15 @@ per-frame tuple, dict or JSON work: it queues the frame as one bytes record, a 1
 channel (link, direction, peer) is announced once by an `OP_CHANNEL` operation. At shipping
 time consecutive records are joined into one `OP_FRAMES` buffer, so a batch of frames costs one
 pickled bytes object (about 1 µs per frame in the caller all told: see
-tests/bench/bench_recording.py). Structured values are snapshotted to JSON bytes by orjson (a
-few microseconds). A `RecordingSink` does the real work (MCAP records, pymavlink decoding to
-JSON, Foxglove conversion, zstd) and closes a chunk at least once per `flush_interval_s` of
-wall time, so a SIGKILL loses at most about that much.
+tests/bench/bench_recording.py). `frame_writer` gives a link an even cheaper tap (no checks
+beyond a dict lookup, no wall-clock read; `tick` ships once per control cycle). Structured values
+are snapshotted to JSON bytes by orjson (a few microseconds). Work the worker can do from what
+it receives anyway is left to it: `truth_from_link` has it build /sim/truth from the HIL
+link's frames (the sim's TRUTH array), so the flight process does nothing per truth sample,
+and `internals` hands over controller internals as one JSON object that it splits into
+topics. A `RecordingSink` does the real work (MCAP records, pymavlink decoding to JSON,
+Foxglove conversion, zstd) and closes a chunk at least once per `flush_interval_s` of wall
+time, so a SIGKILL loses at most about that much.
 
 Two backends:
 - ``"process"`` (default): the sink runs in a child Python process fed through a pipe, so the
@@ -23,7 +28,8 @@ Two backends:
   falls behind, work is shed in this order, counted in `stats["shed"]` and in the file's
   ``quadsitl.recorder`` metadata record:
   1. the worker stops decoding MAVLink to /mavlink/decoded/* (raw frames are still written,
-     byte for byte) while its input backlog exceeds `decode_shed_bytes`;
+     byte for byte) while its input backlog exceeds `decode_shed_bytes` (what waits in the
+     pipe and in the worker, plus what this process still holds unsent: `OP_BACKLOG`);
   2. this process drops truth, controller, gesture and image records while more than
      `backlog_limit_bytes` wait unsent. Raw MAVLink frames, events, STATUSTEXT and home are
      never shed.
@@ -52,7 +58,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -63,6 +69,7 @@ from logs.sink import (
     DECODE_SHED_BYTES,
     FRAME_HEADER,
     MAX_FRAME_CHANNELS,
+    OP_BACKLOG,
     OP_CHANNEL,
     OP_CONTROLLER,
     OP_CONTROLLERS,
@@ -72,11 +79,14 @@ from logs.sink import (
     OP_GESTURE,
     OP_HOME,
     OP_IMAGE,
+    OP_INTERNALS,
     OP_SHED,
     OP_STATUSTEXT,
     OP_TRUTH,
+    OP_TRUTH_LINK,
     RecordingSink,
 )
+from logs.truth_frames import TruthFromFrames
 
 _DIRECTIONS = frozenset(("rx", "tx"))
 _LEN = struct.Struct("<I")
@@ -86,7 +96,7 @@ _F_SETPIPE_SZ = 1031
 BACKLOG_LIMIT_BYTES = 16 << 20  # unsent bytes beyond which truth/controller/... are dropped
 #: Operations the recording process may drop when the worker is far behind, by name.
 SHEDDABLE = {OP_TRUTH: "truth", OP_CONTROLLER: "controller", OP_CONTROLLERS: "controller",
-             OP_GESTURE: "gesture", OP_IMAGE: "image"}  # fmt: skip
+             OP_INTERNALS: "internals", OP_GESTURE: "gesture", OP_IMAGE: "image"}  # fmt: skip
 _JSON_OPTS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
 _pack_header = FRAME_HEADER.pack
 _monotonic = time.monotonic
@@ -317,6 +327,44 @@ class FlightRecorder:
         if _monotonic() >= self._next_ship:
             self._ship_inline()
 
+    def frame_writer(
+        self, now_us: Callable[[], int], on_error: Callable[[Exception], None]
+    ) -> Callable[[str, str, str, bytes], None]:
+        """A frame tap ``(link, direction, peer, raw) -> None`` for a link's hot path: records
+        like ``mavlink(now_us(), link, direction, peer, raw)`` for ~25 % less CPU than a tap
+        calling `mavlink` (bench_recording), and never raises: an error (bad frame, closed
+        recorder) goes to `on_error` instead.
+
+        Per frame it does only a dict lookup, one header pack, one concatenation and one list
+        append; the first frame of a new channel, a non-bytes frame and anything out of range
+        take the checked `mavlink`. It does not ship: call `tick()` once per control cycle
+        (the helper thread ships anyway when nobody does)."""
+        channels_get = self._channels.get
+        queue_append = self._queue.append
+        mavlink = self.mavlink
+        pack = _pack_header
+
+        def frame(link: str, direction: str, peer: str, raw: bytes) -> None:
+            try:
+                cid = channels_get((link, direction, peer))
+                if cid is not None and type(raw) is bytes:
+                    try:
+                        queue_append(pack(now_us(), cid, len(raw)) + raw)
+                        return
+                    except struct.error:
+                        pass  # out of range: the checked path says why
+                mavlink(now_us(), link, direction, peer, raw)
+            except Exception as exc:  # the recorder must never take the caller down
+                on_error(exc)
+
+        return frame
+
+    def tick(self) -> None:
+        """Ship what is queued if it is due (what `mavlink` and `_put` check per call): the
+        flight loop's once-per-cycle call when it records frames through `frame_writer`."""
+        if _monotonic() >= self._next_ship:
+            self._ship_inline()
+
     def _add_channel(self, link: str, direction: str, peer: str) -> int:
         """Number a new (link, direction, peer) and queue its `OP_CHANNEL` announcement."""
         if direction not in _DIRECTIONS:
@@ -386,6 +434,32 @@ class FlightRecorder:
                                 f"{type(values).__name__}")  # fmt: skip
             blobs.append((self._topic_name(name), _mapping(values, "values")))
         self._put((OP_CONTROLLERS, t, len(blobs), tuple(blobs)))
+
+    def internals(self, time_us: int, values: Any) -> None:
+        """A snapshot of controller internals, split into topics by the writer: each member
+        whose value is a mapping or dataclass -> /fcu/<key>, the others (numbers, strings,
+        tuples) together -> /fcu/state. The same records as `controllers` with that split
+        (fcu.app's `_internals_topics`), for one orjson call here and none of the splitting:
+        the worker re-encodes each topic (exactly: orjson round-trips floats)."""
+        if type(values) is not dict and not isinstance(values, Mapping):
+            raise TypeError(f"internals must be a mapping, got {type(values).__name__}")
+        self._put((OP_INTERNALS, _check_time(time_us), _mapping(values, "internals")))
+
+    def truth_from_link(
+        self, link: str, groups: Any, array_name: str = "TRUTH", direction: str = "rx"
+    ) -> None:
+        """Record /sim/truth (and its Foxglove /tf, /sim/pose, /sim/fix) from the frames of
+        `link` in `direction` instead of from `truth` calls: the sim's DEBUG_FLOAT_ARRAY
+        `array_name` laid out by `groups` ``((name, size), ...)``, plus lat/lon/alt of its
+        HIL_STATE_QUATERNION, one record per HIL_SENSOR step (see `logs.truth_frames`). The
+        frames are recorded anyway, so the recording process does no per-sample work."""
+        if direction not in _DIRECTIONS:
+            raise ValueError(f"direction must be 'rx' or 'tx', got {direction!r}")
+        if not isinstance(link, str) or not link or "/" in link:
+            raise ValueError(f"link must be a non-empty name without '/', got {link!r}")
+        groups = tuple((str(name), int(size)) for name, size in groups)
+        TruthFromFrames(groups, array_name)  # raises on a bad layout, here and not in the worker
+        self._put((OP_TRUTH_LINK, link, direction, array_name, groups))
 
     def _topic_name(self, name: Any) -> str:
         """A controller topic name, checked once per name."""
@@ -475,6 +549,11 @@ class FlightRecorder:
         if total_shed != self._shed_sent:
             batch.append((OP_SHED, dict(self._shed)))
             self._shed_sent = total_shed
+        if batch and self._out_bytes:
+            # the worker counts what still waits here into its backlog (decode shedding): a
+            # starved worker otherwise sees only its pipe while megabytes wait in this process,
+            # all lost if it is killed (a launcher's stop timeout, SIGKILL)
+            batch.insert(0, (OP_BACKLOG, self._out_bytes))
         if batch:
             self._frame(batch)
         self._write_some()
@@ -538,6 +617,10 @@ class FlightRecorder:
                 except BaseException as exc:
                     self._error = exc
             self._closed = True
+            # `frame_writer` taps find no channel from now on, so they take the checked path,
+            # which refuses (a closed recorder queues nothing)
+            with self._channel_lock:
+                self._channels.clear()
             self._wake.set()
             try:
                 if self._sink is not None:

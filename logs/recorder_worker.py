@@ -9,9 +9,10 @@ pipe, or died) the file is finished with its summary and footer.
 Each wait takes everything the pipe holds into memory, so the recording process keeps no
 backlog of its own while this one is busy (what it holds is lost if it is SIGKILLed).
 
-Load shedding: while more than ``decode_shed_bytes`` of input wait (in the pipe and read but
-not yet applied), the worker is behind the flight, and a batch's MAVLink frames are written
-raw only, without their /mavlink/decoded/* JSON (counted in the stats' ``shed``).
+Load shedding: while more than ``decode_shed_bytes`` of input wait (in the pipe, read but not
+yet applied, and still unsent in the recording process: the batch's `OP_BACKLOG`), the worker
+is behind the flight, and a batch's MAVLink frames are written raw only, without their
+/mavlink/decoded/* JSON (counted in the stats' ``shed``).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import sys
 import termios
 import time
 
-from logs.sink import DECODE_SHED_BYTES, OP_FLUSH, OP_STATS, RecordingSink
+from logs.sink import DECODE_SHED_BYTES, OP_BACKLOG, OP_FLUSH, OP_STATS, RecordingSink
 
 _LEN = struct.Struct("<I")
 _READ_BYTES = 1 << 20  # one read: the pipe's size (FlightRecorder asks for 1 MiB)
@@ -137,7 +138,11 @@ def main() -> int:
                 control = [op for op in ops if op[0] in (OP_FLUSH, OP_STATS)]
                 data = [op for op in ops if op[0] not in (OP_FLUSH, OP_STATS)] if control else ops
                 if data:
+                    # input not yet written: in the pipe, read but not applied, and what the
+                    # recording process still held when it made this batch (OP_BACKLOG)
+                    upstream = ops[0][1] if ops and ops[0][0] == OP_BACKLOG else 0
                     backlog = reader.waiting_bytes() + sum(len(b) for b in pending[i + 1 :])
+                    backlog += upstream
                     sink.apply(data, decode=backlog <= shed_bytes)
                     dirty = True
                 for op in control:

@@ -35,6 +35,7 @@ from mcap.writer import CompressionType, IndexType, Writer
 from logs import foxglove_schemas as fox
 from logs import frames
 from logs.mavlink_json import FrameDecodeError, FrameDecoder, has_message_schema, message_schema
+from logs.truth_frames import TruthFromFrames
 
 # Operation codes (first element of every operation tuple).
 OP_MAVLINK = 0  # (OP, time_us, link, direction, peer, raw)
@@ -51,6 +52,9 @@ OP_SHED = 10  # (OP, {kind: count})  what the recording process shed (cumulative
 OP_CHANNEL = 11  # (OP, number, link, direction, peer)  names a frame channel for OP_FRAMES
 OP_FRAMES = 12  # (OP, records)  MAVLink frames, each a FRAME_HEADER then the raw bytes
 OP_CONTROLLERS = 13  # (OP, time_us, n_topics, ((name, JSON), ...)) topics of one instant
+OP_TRUTH_LINK = 14  # (OP, link, direction, array_name, groups)  truth from that link's frames
+OP_INTERNALS = 15  # (OP, time_us, JSON object)  split into topics here (see _internals)
+OP_BACKLOG = 16  # (OP, bytes)  what the recording process still held unsent (worker protocol)
 
 #: Header of one frame record in an OP_FRAMES buffer: sim time (us), channel number (from an
 #: earlier OP_CHANNEL), frame length; the exact wire bytes of the frame follow.
@@ -336,7 +340,10 @@ class RecordingSink:
         self._schemas: dict[str, int] = {}
         self._raw_channels: dict[tuple[str, str, str], int] = {}
         self._frame_channels: dict[int, tuple[str, str, str]] = {}  # OP_CHANNEL numbers
-        self._frame_routes: dict[int, tuple[int, str, str, str]] = {}  # see _frame_route
+        self._frame_routes: dict[int, tuple] = {}  # see _frame_route
+        # (link, direction) whose frames carry the sim's truth (OP_TRUTH_LINK), and its reader
+        self._truth_link: tuple[str, str] | None = None
+        self._truth_frames: TruthFromFrames | None = None
         self._decoded_routes: dict[str, tuple[int, str]] = {}  # see _decoded_route
         self._json_channels: dict[str, int] = {}
         self._home: tuple[float, float, float] | None = None
@@ -450,10 +457,12 @@ class RecordingSink:
                 route = routes.get(fcid)
                 if route is None:
                     route = self._frame_route(fcid)
-                raw_cid, raw_topic, link, direction = route
+                raw_cid, raw_topic, link, direction, truth = route
                 log_ns = base_ns + time_us * 1000
                 append(raw_cid, log_ns, raw)
                 counts[raw_topic] += 1
+                if truth is not None:
+                    self._truth_frame(truth, raw)
                 if not decode:
                     self.shed_decoded += 1
                     continue
@@ -476,14 +485,16 @@ class RecordingSink:
             except Exception as exc:
                 self._op_failed(exc)
 
-    def _frame_route(self, fcid: int) -> tuple[int, str, str, str]:
-        """(raw channel id, raw topic, link, direction) of an OP_CHANNEL frame channel."""
+    def _frame_route(self, fcid: int) -> tuple[int, str, str, str, TruthFromFrames | None]:
+        """(raw channel id, raw topic, link, direction, truth reader or None) of an OP_CHANNEL
+        frame channel."""
         channel = self._frame_channels.get(fcid)
         if channel is None:
             raise ValueError(f"frame on channel {fcid}, which no OP_CHANNEL named")
         link, direction, peer = channel
+        truth = self._truth_frames if self._truth_link == (link, direction) else None
         route = (self._raw_channel(link, direction, peer), f"/mavlink/{link}/{direction}",
-                 link, direction)  # fmt: skip
+                 link, direction, truth)  # fmt: skip
         self._frame_routes[fcid] = route
         return route
 
@@ -540,6 +551,14 @@ class RecordingSink:
                     self._json_value(f"/fcu/{name}", f"quadsitl.fcu.{name}", log_ns, values)
                 except Exception as exc:  # one bad topic never loses the others
                     self._op_failed(exc)
+        elif code == OP_INTERNALS:
+            self._internals(self._log_ns(op[1]), op[2])
+        elif code == OP_TRUTH_LINK:
+            self._truth_frames = TruthFromFrames(op[4], op[3])
+            self._truth_link = (str(op[1]), str(op[2]))
+            self._frame_routes.clear()  # routes pick up the truth reader again
+        elif code == OP_BACKLOG:
+            pass  # for the worker's load shedding (recorder_worker); nothing to write
         elif code == OP_SHED:
             self.shed_upstream = {str(k): int(v) for k, v in op[1].items()}
         elif code == OP_EVENT:
@@ -573,6 +592,31 @@ class RecordingSink:
         else:
             raise ValueError(f"unknown recorder operation {code!r}")
 
+    def _internals(self, log_ns: int, blob: bytes) -> None:
+        """An `OP_INTERNALS` snapshot: one JSON object whose object-valued members are topics
+        /fcu/<key> of their own and whose other members (numbers, strings, arrays) go together
+        to /fcu/state, last. Each topic's JSON is re-encoded by orjson, which round-trips
+        floats exactly: the bytes are those the recording process would have written."""
+        values = orjson.loads(blob)
+        if not isinstance(values, dict):
+            raise TypeError("internals: values must be a JSON object")
+        scalars = {}
+        for name, value in values.items():
+            if isinstance(value, dict):
+                self._internals_topic(name, log_ns, value)
+            else:
+                scalars[name] = value
+        self._internals_topic("state", log_ns, scalars)
+
+    def _internals_topic(self, name: str, log_ns: int, value: dict) -> None:
+        try:
+            if not name.strip("/") or any(c.isspace() for c in name):
+                raise ValueError(f"controller name must be a non-empty topic name, got {name!r}")
+            name = name.strip("/")
+            self._json_value(f"/fcu/{name}", f"quadsitl.fcu.{name}", log_ns, dumps(value))
+        except Exception as exc:  # one bad topic never loses the others
+            self._op_failed(exc)
+
     def _log_ns(self, time_us: int) -> int:
         return self.start_epoch_ns + time_us * 1000
 
@@ -580,7 +624,19 @@ class RecordingSink:
         log_ns = self.start_epoch_ns + time_us * 1000
         topic = f"/mavlink/{link}/{direction}"
         self._write(self._raw_channel(link, direction, peer), topic, log_ns, raw)
+        if self._truth_frames is not None and self._truth_link == (link, direction):
+            self._truth_frame(self._truth_frames, raw)
         return log_ns
+
+    def _truth_frame(self, reader: TruthFromFrames, raw: bytes) -> None:
+        """Feed one frame of the truth link to its reader; write the record it completes.
+        A failure is an op error of its own: the frame's decoded JSON is still written."""
+        try:
+            sample = reader.feed(raw)
+            if sample is not None:
+                self._truth(*sample)
+        except Exception as exc:
+            self._op_failed(exc)
 
     def _mavlink(self, time_us: int, link: str, direction: str, peer: str, raw: bytes) -> None:
         log_ns = self._mavlink_raw(time_us, link, direction, peer, raw)

@@ -5,7 +5,8 @@
     the sim's 100 Hz truth/ESC messages, GCS telemetry on three links). Figures: caller-thread
     CPU per frame (`time.thread_time`, what the flight loop pays), recording-process CPU per frame
     (caller plus the recorder's helper thread), the cost per control cycle of `RecordingTap.cycle`
-    (truth at 100 Hz, internals at 50 Hz), and a run paced at the 25x real-time frame rate:
+    (internals at 50 Hz; the 100 Hz truth the worker builds from the HIL frames, so the worker
+    figures include it), and a run paced at the 25x real-time frame rate:
     frames/s the worker sustains (from its CPU time) and what it shed.
 (b) The two-process stack (launcher `--speed max`, the scripted flight of `bench_stack`),
     interleaved A/B pairs with and without recording, the order alternating per pair: wall RTF
@@ -123,6 +124,7 @@ def test_recording_tap_caller_cost_per_frame_and_worker_throughput(tmp_path):
     tap = RecordingTap(rec, clock)
     rec.flush()  # answered once the worker is up: its start-up is not part of the cost
     frame = tap.frame
+    tick = rec.tick  # what `RecordingTap.cycle` calls once per control cycle: ships when due
     worker0 = _proc_cpu_s(rec._proc.pid)
 
     # frames alone, as fast as the caller can: what the flight loop pays per frame, shipping to
@@ -135,6 +137,7 @@ def test_recording_tap_caller_cost_per_frame_and_worker_throughput(tmp_path):
             clock.time_us = (r * n_cycles + i) * 2500
             for link, direction, peer, raw in cyc:
                 frame(link, direction, peer, raw)
+            tick()
         rec.flush()
     caller_us = (time.thread_time() - thread0) / (rounds * n_frames) * 1e6
     process_us = (time.process_time() - cpu0) / (rounds * n_frames) * 1e6
@@ -186,6 +189,7 @@ def test_recording_tap_caller_cost_per_frame_and_worker_throughput(tmp_path):
             for link, direction, peer, raw in cycles[i % n_cycles]:
                 frame(link, direction, peer, raw)
                 sent += 1
+            rec.tick()
             i += 1
         time.sleep(0.001)
     paced_wall_s = time.perf_counter() - wall0
@@ -198,7 +202,8 @@ def test_recording_tap_caller_cost_per_frame_and_worker_throughput(tmp_path):
           "400 Hz cycle), RecordingTap -> FlightRecorder(process):")  # fmt: skip
     print(f"  caller thread CPU    {caller_us:6.2f} us/frame  (budget ~1 us at 25x real time)")
     print(f"  recording process    {process_us:6.2f} us/frame  (caller + helper thread)")
-    print(f"  RecordingTap.cycle   {cycle_us:6.2f} us/cycle  (truth 100 Hz, internals 50 Hz)")
+    print(f"  RecordingTap.cycle   {cycle_us:6.2f} us/cycle  (internals 50 Hz; truth 100 Hz is "
+          "built by the worker from the HIL frames)")  # fmt: skip
     print(f"  per 400 Hz cycle     {caller_us * n_frames / n_cycles + cycle_us:6.2f} us "
           f"(of a ~100 us cycle at 25x)")  # fmt: skip
     print(f"  worker, decoding all {decode_us:6.2f} us/frame -> sustains {1e6 / decode_us:,.0f} "

@@ -6,14 +6,15 @@ from __future__ import annotations
 
 import threading
 
+import orjson
 import pytest
 from mcap.reader import make_reader
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from fcu.app import RecordingTap
+from fcu.app import RecordingTap, _internals_topics
 from fcu.core.autopilot import Autopilot
 from fcu.core.params import ParameterStore
-from fcu.core.sensors import ImuSample, SensorFrame, TruthSample
-from fcu.link.hil import TRUTH_GROUPS, decode_truth_array
+from fcu.link.hil import TRUTH_GROUPS, HilDecoder, decode_truth_array
 from logs.live import RecorderTee
 from logs.reader import open_recording
 from logs.recorder import FlightRecorder, batch_frames, shed_batch
@@ -25,6 +26,7 @@ from logs.sink import (
     OP_TRUTH,
     RecordingSink,
 )
+from logs.truth_frames import TruthFromFrames
 
 from .conftest import START_EPOCH_US, vehicle_frames
 
@@ -156,7 +158,7 @@ def test_shed_batch_counts_every_topic_of_a_controllers_snapshot():
 
 
 def test_tap_truth_split_is_decode_truth_array():
-    tap = RecordingTap(FlightRecorder.__new__(FlightRecorder), lambda: 0)
+    tap = RecordingTap(RecorderTee(None, None), lambda: 0)  # the tap's own truth path
     data = [0.5 + i for i in range(N_TRUTH)] + [0.0] * (58 - N_TRUTH)
     data[N_TRUTH - 1] = 1.0  # on_ground
     fast = tap._truth_values(data)
@@ -171,40 +173,214 @@ def test_tap_truth_split_is_decode_truth_array():
     assert tap._truth_values(tuple(data)) == slow
 
 
+def _sim_step_frames(i: int) -> list[bytes]:
+    """The sim's frames of step `i` (2.5 ms), as it sends them: every 4th step
+    HIL_STATE_QUATERNION and DEBUG_FLOAT_ARRAY "TRUTH" (100 Hz), then HIL_SENSOR."""
+    sim = mavlink.MAVLink(None, srcSystem=1, srcComponent=51)
+    sim.seq = i % 256
+    t_us = i * 2500
+    out = []
+    if i % 4 == 0:
+        out.append(
+            mavlink.MAVLink_hil_state_quaternion_message(
+                t_us,
+                [0.9998, 0.01, -0.02, 0.001 * i],
+                0.1,
+                -0.2,
+                0.003 * i,
+                473977418 + i,
+                85455938 - i,
+                500_000 + 10 * i,
+                1,
+                -2,
+                3,
+                0,
+                0,
+                4,
+                -5,
+                -1000,
+            ).pack(sim)
+        )
+        data = [0.1 * k + 0.001 * i for k in range(N_TRUTH)] + [7.0] * (58 - N_TRUTH)
+        data[N_TRUTH - 1] = float(i % 8 == 0)  # on_ground
+        out.append(mavlink.MAVLink_debug_float_array_message(t_us, b"TRUTH", 1, data).pack(sim))
+    out.append(mavlink.MAVLink_hil_sensor_message(
+        t_us, 0.1, 0.2, -9.8, 0.01, 0.02, 0.03, 0.2, 0.0, 0.4, 1013.0, 0.0, 12.0, 25.0, 0x1FFF,
+        0).pack(sim))  # fmt: skip
+    return [bytes(f) for f in out]
+
+
 def _fly_tap(recorder, n_cycles: int = 200) -> RecordingTap:
+    """The fcu's recording path for `n_cycles`: the sim's frames through the tap and the
+    real HilDecoder, one `cycle` per sensor frame with the decoder's truth array."""
     autopilot = Autopilot(ParameterStore(None), frame="X")
     clock = [0]
     tap = RecordingTap(recorder, lambda: clock[0])
-    imu = ImuSample(0, (0.0, 0.0, -9.81), (0.0, 0.0, 0.0))
-    raw = vehicle_frames(n_s=0.1)[0][3]
+    decoder = HilDecoder()
     for i in range(n_cycles):
-        t_us = i * 2500
-        clock[0] = t_us
-        truth = None
-        array = None
-        if i % 4 == 0:
-            truth = TruthSample(t_us, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.1), 47.39, 8.54, 500.0,
-                                (0.0, 0.0, 0.0), (0.0, 0.0, -9.81))  # fmt: skip
-            array = (t_us, [0.01] * N_TRUTH + [0.0] * (58 - N_TRUTH))
-        tap.frame("hil", "rx", "127.0.0.1:4560", raw)
-        tap.cycle(SensorFrame(t_us, imu, truth=truth), autopilot, (9000.0,) * 4, array)
+        frame = None
+        for raw in _sim_step_frames(i):
+            tap.frame("hil", "rx", "127.0.0.1:4560", raw)
+            msg_id = raw[7] | raw[8] << 8 | raw[9] << 16
+            frame = decoder.feed_payload(msg_id, raw[10 : 10 + raw[1]]) or frame
+        assert frame is not None
+        clock[0] = frame.time_us
+        tap.cycle(frame, autopilot, (9000.0,) * 4, decoder.truth_array)
+        decoder.truth_array = None
     return tap
 
 
 def test_tap_records_the_same_through_a_recorder_tee_as_straight(tmp_path):
-    """Through a RecorderTee (--foxglove), which has no `controllers`, internals go per topic."""
-    counts = []
+    """Through a RecorderTee (--foxglove), which has no `controllers`, `internals` or
+    `truth_from_link`, internals go per topic and truth from the tap: the same records, byte
+    for byte, as the recorder's worker makes from the HIL frames and the one snapshot."""
+    counts, data = [], []
     for tee in (False, True):
         rec = FlightRecorder(tmp_path / f"tee{tee}.mcap", start_epoch_us=START_EPOCH_US)
         tap = _fly_tap(RecorderTee(rec, None) if tee else rec)
         rec.close()
         assert tap.errors == 0, tap.last_error
-        counts.append(open_recording(rec.path).message_counts())
+        assert tap.truth_by_recorder is not tee
+        r = open_recording(rec.path)
+        counts.append(r.message_counts())
+        data.append({
+            topic: [(t, bytes(d)) for _c, t, d in r.messages(topics=[topic])]
+            for topic in counts[-1] if not topic.startswith("/mavlink/")
+        })  # fmt: skip
     assert counts[0] == counts[1]
-    assert counts[0]["/mavlink/hil/rx"] == 200
+    assert counts[0]["/mavlink/hil/rx"] == 200 + 2 * 50
     assert counts[0]["/sim/truth"] == 50
     assert counts[0]["/fcu/state"] == 200 * 2500 // 20_000
     assert sum(1 for t in counts[0] if t.startswith("/fcu/")) >= 5
+    assert data[0] == data[1]  # /sim/truth, /tf, /sim/pose, /sim/fix, /fcu/*, /events
+    first = orjson.loads(data[0]["/sim/truth"][0][1])
+    assert first["lat_deg"] == 473977418 * 1e-7 and first["on_ground"] is True
+
+
+def test_truth_from_frames_follows_the_fcu_decoder_step_by_step():
+    """`TruthFromFrames` gives at each HIL_SENSOR what the tap made from the HilDecoder:
+    the array's time, its groups, lat/lon/alt of the step's HIL_STATE_QUATERNION (absent
+    when the step had none or it was rejected); nothing for a step without a TRUTH array,
+    another array name or a frame with a bad CRC."""
+    reader = TruthFromFrames(TRUTH_GROUPS, "TRUTH")
+    tap = RecordingTap(RecorderTee(None, None), lambda: 0)
+    decoder = HilDecoder()
+    got = []
+    for i in range(12):
+        frames = _sim_step_frames(i)
+        if i == 4:
+            frames = frames[1:]  # no HIL_STATE_QUATERNION this step: no lat/lon
+        for raw in frames:
+            sample = reader.feed(raw)
+            msg_id = raw[7] | raw[8] << 8 | raw[9] << 16
+            frame = decoder.feed_payload(msg_id, raw[10 : 10 + raw[1]])
+            if sample is not None:
+                assert frame is not None  # only at the HIL_SENSOR
+                t, array = frame.time_us, decoder.truth_array
+                want = tap._truth_values(array[1])
+                if frame.truth is not None:
+                    want.update(lat_deg=frame.truth.lat_deg, lon_deg=frame.truth.lon_deg,
+                                alt_amsl_m=frame.truth.alt_amsl_m)  # fmt: skip
+                assert sample == (array[0], want)
+                assert orjson.dumps(sample[1]) == orjson.dumps(want)
+                decoder.truth_array = None
+                got.append((t, "lat_deg" in sample[1]))
+    assert got == [(0, True), (10_000, False), (20_000, True)]
+    bad = bytearray(_sim_step_frames(0)[1])
+    bad[-1] ^= 0xFF  # the TRUTH array with a bad CRC is ignored
+    other = mavlink.MAVLink_debug_float_array_message(0, b"OTHER", 1, [1.0] * 58).pack(
+        mavlink.MAVLink(None)
+    )
+    for raw in (bytes(bad), bytes(other), _sim_step_frames(1)[0]):
+        assert reader.feed(raw) is None
+    with pytest.raises(ValueError, match=r"1\.\.58 floats"):
+        TruthFromFrames([("x", 59)])
+    with pytest.raises(ValueError, match="bad truth group"):
+        TruthFromFrames([("x", 0)])
+    with pytest.raises(ValueError, match="ASCII"):
+        TruthFromFrames([("x", 1)], "A_VERY_LONG_NAME")
+
+
+def test_internals_snapshot_writes_what_the_split_into_controllers_writes(tmp_path):
+    """`internals` (one JSON object, split in the worker) writes the records of
+    `controllers(_internals_topics(...))`: same topics, order, bytes and schemas, from a
+    real Autopilot's dataclasses."""
+    autopilot = Autopilot(ParameterStore(None), frame="X")
+    snapshot = autopilot.internals()
+    paths = {}
+    for how in ("split", "snapshot"):
+        paths[how] = tmp_path / f"{how}.mcap"
+        with FlightRecorder(paths[how], start_epoch_us=START_EPOCH_US) as rec:
+            for i in range(3):
+                if how == "split":
+                    rec.controllers(i * 20_000, _internals_topics(snapshot))
+                else:
+                    rec.internals(i * 20_000, snapshot)
+    split, snap = open_recording(paths["split"]), open_recording(paths["snapshot"])
+    assert snap.message_counts() == split.message_counts()
+    assert len(snap.message_counts()) >= 8
+    assert [(c.topic, t, bytes(d)) for c, t, d in snap.messages()] == [
+        (c.topic, t, bytes(d)) for c, t, d in split.messages()
+    ]
+    assert {c.topic: c.schema_data for c in snap.channels.values()} == {
+        c.topic: c.schema_data for c in split.channels.values()
+    }
+    with FlightRecorder(tmp_path / "bad.mcap", start_epoch_us=0, backend="thread") as rec:
+        with pytest.raises(TypeError, match="must be a mapping"):
+            rec.internals(0, [1.0])
+        rec.internals(0, {"bad name": {"x": 1.0}, "ok": {"y": 2.0}})
+        rec.flush()
+        assert rec.stats["op_errors"] == 1  # the bad topic only
+        assert rec.stats["messages"] == {"/fcu/ok": 1, "/fcu/state": 1}
+
+
+def test_frame_writer_records_what_mavlink_records_and_reports_errors(tmp_path):
+    """The tap's fast frame path: same records as `mavlink` (new channels, non-bytes frames
+    and out-of-range values take the checked path), never raises, and refuses once closed."""
+    raws = [raw for _t, _l, _d, raw in vehicle_frames(n_s=0.2)]
+    errors: list[Exception] = []
+    clock = [0]
+    paths = {}
+    for how in ("mavlink", "writer"):
+        paths[how] = tmp_path / f"{how}.mcap"
+        rec = FlightRecorder(paths[how], start_epoch_us=START_EPOCH_US)
+        frame = rec.frame_writer(lambda: clock[0], errors.append)
+        for i, raw in enumerate(raws):
+            clock[0] = i * 2500
+            link, peer = ("hil", "p") if i % 3 else ("udp0", f"q{i // 7}")
+            value = memoryview(raw) if i % 5 == 0 else raw
+            if how == "mavlink":
+                rec.mavlink(clock[0], link, "rx" if i % 2 else "tx", peer, value)
+            else:
+                frame(link, "rx" if i % 2 else "tx", peer, value)
+            rec.tick()
+        rec.close()
+        if how == "writer":
+            frame("hil", "rx", "p", raws[0])
+    assert [type(e).__name__ for e in errors] == ["RecorderError"]
+    a, b = open_recording(paths["mavlink"]), open_recording(paths["writer"])
+    assert [(c.topic, c.metadata.get("peer"), t, bytes(d)) for c, t, d in a.messages()] == [
+        (c.topic, c.metadata.get("peer"), t, bytes(d)) for c, t, d in b.messages()
+    ]
+    errors.clear()
+    rec = FlightRecorder(tmp_path / "bad.mcap", start_epoch_us=0, backend="thread")
+    frame = rec.frame_writer(lambda: clock[0], errors.append)
+    frame("hil", "rx", "p", raws[0])
+    clock[0] = -1
+    frame("hil", "rx", "p", raws[0])  # known channel, bad time: the checked path says why
+    clock[0] = 0
+    frame("hil", "sideways", "p", raws[0])
+    frame("hil", "rx", "p", b"\xfd" * 70_000)
+    rec.close()
+    assert [str(e).split(",")[0] for e in errors] == [
+        "time_us must be a non-negative integer",
+        "direction must be 'rx' or 'tx'",
+        "raw must be one MAVLink frame (<= 65535 bytes)",
+    ]
+    assert open_recording(rec.path).message_counts() == {
+        "/mavlink/hil/rx": 1,
+        "/mavlink/decoded/HIL_SENSOR": 1,
+    }
 
 
 def _write_sink_file(path, frames, *, fast: bool) -> None:

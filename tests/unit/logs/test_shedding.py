@@ -12,6 +12,7 @@ import pytest
 from logs.reader import open_recording
 from logs.recorder import FlightRecorder, shed_batch
 from logs.sink import (
+    OP_BACKLOG,
     OP_CONTROLLER,
     OP_EVENT,
     OP_GESTURE,
@@ -112,6 +113,29 @@ def test_a_stalled_worker_never_blocks_recording_and_sheds_decoding_before_truth
     }
     raws_in_file = [bytes(m) for _c, _t, m in r.messages(topics=["/mavlink/hil/rx"])]
     assert raws_in_file[:6] == [raws[i % len(raws)] for i in range(6)]
+
+
+def test_worker_counts_what_the_recording_process_still_holds_into_its_backlog(tmp_path):
+    """A batch made while megabytes waited unsent in the recording process (`OP_BACKLOG`) is
+    written raw only: a starved worker catches up instead of leaving that much to be lost when
+    the recording process is killed. Batches without a backlog are decoded as before."""
+    raws = [raw for _t, _l, _d, raw in vehicle_frames(n_s=0.2)]
+    path = tmp_path / "upstream.mcap"
+    rec = FlightRecorder(path, start_epoch_us=START_EPOCH_US, decode_shed_bytes=64 * 1024)
+    for backlog in (0, 1 << 20, 0):
+        with rec._lock:
+            for i, raw in enumerate(raws):
+                rec.mavlink(i, "hil", "rx", "127.0.0.1:4560", raw)
+            batch = rec._drain()
+            rec._frame(([(OP_BACKLOG, backlog)] if backlog else []) + batch)
+            rec._write_all()
+    rec.close()
+    counts = open_recording(path).message_counts()
+    decoded = sum(n for topic, n in counts.items() if topic.startswith("/mavlink/decoded/"))
+    assert counts["/mavlink/hil/rx"] == 3 * len(raws)
+    assert rec.stats["shed"]["decoded_frames"] == len(raws)  # the middle batch only
+    assert decoded == 2 * len(raws)
+    assert rec.stats["op_errors"] == 0
 
 
 def test_shedding_limits_must_be_positive_byte_counts(tmp_path):

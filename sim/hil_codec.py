@@ -193,20 +193,11 @@ def write_frame(
     `values` are the payload struct's values in wire order. Same bytes as `pack_frame`. `buf`
     needs `plan.max_frame_len` bytes free at `offset`.
     """
-    start = offset + HEADER_LEN
-    end = start + plan.payload_len
     plan.struct.pack_into(
         buf, offset, MAGIC_V2, plan.payload_len, 0, 0, seq, sysid, compid, plan.id_lo,
         plan.id_hi, *values,
     )  # fmt: skip
-    if buf[end - 1] == 0:  # MAVLink 2 trims trailing zeros (keeping one byte), found in C
-        end = start + max(1, len(view[start:end].tobytes().rstrip(b"\0")))
-    buf[offset + 1] = end - start
-    buf[end] = plan.crc_extra  # the CRC covers len..payload, then CRC_EXTRA: one call in place
-    crc = mcrf4xx(view[offset + 1 : end + 1])
-    buf[end] = crc & 0xFF
-    buf[end + 1] = crc >> 8
-    return end + 2
+    return _seal(plan, buf, view, offset)
 
 
 def finish_frame(
@@ -223,12 +214,18 @@ def finish_frame(
     _HEADER.pack_into(
         buf, offset, MAGIC_V2, plan.payload_len, 0, 0, seq, sysid, compid, plan.id_lo, plan.id_hi
     )
+    return _seal(plan, buf, view, offset)
+
+
+def _seal(plan: FramePlan, buf: bytearray, view: memoryview, offset: int) -> int:
+    """Trim the packed frame at `offset` (MAVLink 2 drops trailing zero bytes, keeping one) and
+    append its CRC in place; returns the offset after the frame."""
     start = offset + HEADER_LEN
     end = start + plan.payload_len
-    if buf[end - 1] == 0:
+    if buf[end - 1] == 0:  # the zeros are found in C (rstrip)
         end = start + max(1, len(view[start:end].tobytes().rstrip(b"\0")))
     buf[offset + 1] = end - start
-    buf[end] = plan.crc_extra
+    buf[end] = plan.crc_extra  # the CRC covers len..payload, then CRC_EXTRA: one call
     crc = mcrf4xx(view[offset + 1 : end + 1])
     buf[end] = crc & 0xFF
     buf[end + 1] = crc >> 8
@@ -236,6 +233,9 @@ def finish_frame(
 
 
 _ACTUATOR_HEAD = struct.Struct("<QQffff")  # time_usec, flags, controls[0..3]: the first 32 bytes
+#: The header fields checked (magic, len, incompat; msgid as its low byte and high 16 bits) and
+#: the payload's first 32 bytes, in one unpack: the answer of an armed autopilot.
+_ACTUATOR_FRAME_HEAD = struct.Struct("<BBB4xBHQQffff")
 _ACTUATOR_EXTRA = bytes((_ACTUATOR.crc_extra,))
 _ACTUATOR_LEN = _ACTUATOR_STRUCT.size  # 81: the mode byte is the last
 assert HIL_ACTUATOR_CONTROLS_ID < 256  # one msgid byte to compare
@@ -252,6 +252,21 @@ def clean_actuator_frame(data: bytes | bytearray | memoryview) -> tuple | None:
     """
     n = len(data)
     plen = n - HEADER_LEN - CRC_LEN
+    if _ACTUATOR_HEAD.size <= plen <= _ACTUATOR_LEN:  # the common case: one unpack
+        magic, length, incompat, id_lo, id_hi, time_us, flags, c0, c1, c2, c3 = (
+            _ACTUATOR_FRAME_HEAD.unpack_from(data)
+        )
+        if (
+            magic != MAGIC_V2
+            or length != plen
+            or incompat
+            or id_lo != HIL_ACTUATOR_CONTROLS_ID
+            or id_hi
+            or mcrf4xx(_ACTUATOR_EXTRA, mcrf4xx(data[1 : n - 2]))
+            != data[n - 2] | (data[n - 1] << 8)
+        ):
+            return None
+        return time_us, flags, c0, c1, c2, c3, data[n - 3] if plen == _ACTUATOR_LEN else 0
     if (
         plen < 1
         or plen > _ACTUATOR_LEN

@@ -25,10 +25,12 @@ protocol ignores the ids; a distinct component id keeps sim traffic recognisable
 from __future__ import annotations
 
 import math
+import operator
 import struct
 from dataclasses import dataclass, field
 
 import numpy as np
+from fastcrc.crc16 import mcrf4xx
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sim.geo import LocalTangentFrame
@@ -119,6 +121,16 @@ _TRUTH_VIEW_INDEX = np.array(
     [_VIEW_OFFSETS[name] + i for name, size in TRUTH_GROUPS[:-1] for i in range(size)]
 )  # every field but on_ground, a bool on the view
 assert TRUTH_GROUPS[-1] == ("on_ground", 1)
+#: TRUTH's 40 view floats taken from `VehicleView.buf.tolist()` in one C call.
+_TRUTH_GET = operator.itemgetter(*_TRUTH_VIEW_INDEX.tolist())
+_TRUTH_F32 = struct.Struct(f"<{len(TRUTH_FIELDS)}f")  # the 41 floats, as struct's 'f' packs
+_STATE_Q_MSG = mavlink2.MAVLink_hil_state_quaternion_message
+_SENSOR_MSG = mavlink2.MAVLink_hil_sensor_message
+assert _SENSOR_MSG.unpacker.format.endswith("IB") and _SENSOR_MSG.id < 0x10000
+#: Where HIL_SENSOR.fields_updated starts in the payload (60; `id` is the last byte, 64).
+_SENSOR_BITS_AT = struct.calcsize(_SENSOR_MSG.unpacker.format) - 5
+_SENSOR_ID_LO = _SENSOR_MSG.id
+_SENSOR_CRC_EXTRA = _SENSOR_MSG.crc_extra
 _TRUTH_HEAD = struct.Struct("<QH10s")  # DEBUG_FLOAT_ARRAY wire order: time_usec, array_id, name
 _TRUTH_ZERO_TAIL = bytes(4 * len(_TRUTH_PAD))
 _TRUTH_NAME_BYTES = TRUTH_NAME.encode("ascii")
@@ -174,6 +186,8 @@ class HilEncoder:
         self._truth_plan = frame_plan(mavlink2.MAVLink_debug_float_array_message)
         self._truth_f32 = np.zeros(len(TRUTH_FIELDS), dtype="<f4")
         self._esc_plan = frame_plan(_ESC_MSG)
+        self._state_q_plan = frame_plan(_STATE_Q_MSG)
+        assert self._state_q_plan.parts[1] == (1, 4)  # the quaternion: wire = constructor order
         assert self._esc_plan.parts == ((1, 4), (2, 4), (3, 4), (4, 4), (5, 4), (0, 4))
 
     def _lean_pack(self, cls, fields: tuple) -> bytes | None:
@@ -208,6 +222,15 @@ class HilEncoder:
         buf[offset:end] = frame
         return end
 
+    def gather(self, state: VehicleState | VehicleView) -> list[float] | None:
+        """A live `VehicleView`'s whole vector as floats (`layout.V_*` order), read once for
+        this step's TRUTH, HIL_STATE_QUATERNION and ESC frames (the `gathered` argument of
+        their writers: Python floats and struct calls, no numpy call per frame); None where
+        those read `state` themselves (a `VehicleState`, the reference encoder, signing)."""
+        if type(state) is not VehicleView or not self.lean or self._mav.signing.sign_outgoing:
+            return None
+        return state.buf.tolist()
+
     def write_hil_sensor(
         self, r: SensorReadings, buf: bytearray, view: memoryview, offset: int
     ) -> int:
@@ -228,11 +251,26 @@ class HilEncoder:
             bits |= FIELDS_BARO
         seq = mav.seq
         mav.seq = (seq + 1) & 0xFF
-        return write_frame(
-            self._sensor_plan, buf, view, offset, seq, mav.srcSystem, mav.srcComponent,
-            (r.time_us, ax, ay, az, gx, gy, gz, mx, my, mz, baro.pressure_pa * 0.01, 0.0,
-             baro.pressure_alt_m, baro.temperature_c, bits, 0),
+        if not bits:  # nothing updated (an IMU slower than the step): the general trim
+            return write_frame(
+                self._sensor_plan, buf, view, offset, seq, mav.srcSystem, mav.srcComponent,
+                (r.time_us, ax, ay, az, gx, gy, gz, mx, my, mz, baro.pressure_pa * 0.01, 0.0,
+                 baro.pressure_alt_m, baro.temperature_c, 0, 0),
+            )  # fmt: skip
+        # The payload ends with fields_updated (uint32 LE, bits < 2**13) and id (0): trimmed
+        # to the last non-zero byte of `bits`, as MAVLink 2 trims trailing zeros.
+        plen = _SENSOR_BITS_AT + 2 if bits >> 8 else _SENSOR_BITS_AT + 1
+        self._sensor_plan.struct.pack_into(
+            buf, offset, 0xFD, plen, 0, 0, seq, mav.srcSystem, mav.srcComponent,
+            _SENSOR_ID_LO, 0, r.time_us, ax, ay, az, gx, gy, gz, mx, my, mz,
+            baro.pressure_pa * 0.01, 0.0, baro.pressure_alt_m, baro.temperature_c, bits, 0,
         )  # fmt: skip
+        end = offset + HEADER_LEN + plen
+        buf[end] = _SENSOR_CRC_EXTRA  # the CRC covers len..payload, then CRC_EXTRA
+        crc = mcrf4xx(view[offset + 1 : end + 1])
+        buf[end] = crc & 0xFF
+        buf[end + 1] = crc >> 8
+        return end + 2
 
     def write_truth(
         self,
@@ -241,24 +279,36 @@ class HilEncoder:
         buf: bytearray,
         view: memoryview,
         offset: int,
+        gathered: list[float] | None = None,
     ) -> int:
-        """`write` of DEBUG_FLOAT_ARRAY "TRUTH"; from a live `VehicleView` numpy gathers and
-        converts the 41 floats straight into the frame (float32, round to nearest, as struct's
-        'f'; a finite value beyond float32 becomes inf instead of raising)."""
+        """`write` of DEBUG_FLOAT_ARRAY "TRUTH"; from a live `VehicleView` the 41 floats go
+        straight into the frame (float32, round to nearest, as struct's 'f'), packed from
+        `gathered` (this step's `gather(state)`) or converted by numpy; a finite value beyond
+        float32 becomes inf instead of raising (numpy's cast, where struct would raise)."""
         mav = self._mav
         if type(state) is not VehicleView or not self.lean or mav.signing.sign_outgoing:
             return self.write(
                 mavlink2.MAVLink_debug_float_array_message, self.truth_fields(state, time_us),
                 buf, view, offset,
             )  # fmt: skip
-        f32 = self._truth_f32
-        f32[:-1] = state.buf[_TRUTH_VIEW_INDEX]
-        f32[-1] = 1.0 if state.on_ground else 0.0
         start = offset + HEADER_LEN
         _TRUTH_HEAD.pack_into(buf, start, time_us, TRUTH_ARRAY_ID, _TRUTH_NAME_BYTES)
         data = start + _TRUTH_HEAD.size
-        tail = data + f32.nbytes
-        buf[data:tail] = f32.tobytes()
+        tail = data + _TRUTH_F32.size
+        packed = False
+        if gathered is not None:
+            try:
+                _TRUTH_F32.pack_into(
+                    buf, data, *_TRUTH_GET(gathered), 1.0 if gathered[L.V_ON_GROUND] > 0.5 else 0.0
+                )
+                packed = True
+            except OverflowError:  # a finite value beyond float32: numpy's cast makes it inf
+                pass
+        if not packed:
+            f32 = self._truth_f32
+            f32[:-1] = state.buf[_TRUTH_VIEW_INDEX]
+            f32[-1] = 1.0 if state.on_ground else 0.0
+            buf[data:tail] = f32.tobytes()
         buf[tail : tail + len(_TRUTH_ZERO_TAIL)] = _TRUTH_ZERO_TAIL
         seq = mav.seq
         mav.seq = (seq + 1) & 0xFF
@@ -375,6 +425,48 @@ class HilEncoder:
             _clip_int(sz * k, -32767, 32767),
         )
 
+    def write_state_quaternion(
+        self,
+        state: VehicleState | VehicleView,
+        time_us: int,
+        frame: LocalTangentFrame,
+        buf: bytearray,
+        view: memoryview,
+        offset: int,
+        gathered: list[float] | None = None,
+    ) -> int:
+        """`write` of HIL_STATE_QUATERNION; from a live `VehicleView` its 19 inputs come from
+        one read of the vector (`gathered`: this step's `gather(state)`, if made) and the
+        payload values are laid out directly (same values as `hil_state_quaternion_fields`:
+        the same float64 numbers in the same arithmetic)."""
+        mav = self._mav
+        if type(state) is not VehicleView or not self.lean or mav.signing.sign_outgoing:
+            fields = self.hil_state_quaternion_fields(state, time_us, frame)
+            return self.write(_STATE_Q_MSG, fields, buf, view, offset)
+        g = gathered or state.buf.tolist()
+        n, e, d = g[L.V_POS : L.V_POS + 3]
+        vn, ve, vd = g[L.V_VEL : L.V_VEL + 3]
+        wn, we, wd = g[L.V_WIND_NED : L.V_WIND_NED + 3]
+        qw, qx, qy, qz = g[L.V_QUAT : L.V_QUAT + 4]
+        p, q, r = g[L.V_OMEGA : L.V_OMEGA + 3]
+        sx, sy, sz = g[L.V_SPECIFIC_FORCE : L.V_SPECIFIC_FORCE + 3]
+        geo = frame.ned_to_geodetic((n, e, d))
+        airspeed_cm = _u16_cm(math.sqrt((vn - wn) ** 2 + (ve - we) ** 2 + (vd - wd) ** 2))
+        k = 1000.0 / G0_M_S2  # m/s^2 -> milli-g
+        seq = mav.seq
+        mav.seq = (seq + 1) & 0xFF
+        return write_frame(
+            self._state_q_plan, buf, view, offset, seq, mav.srcSystem, mav.srcComponent,
+            (time_us, qw, qx, qy, qz, p, q, r,
+             _clip_int(geo.lat_deg * 1e7, -900_000_000, 900_000_000),
+             _clip_int(geo.lon_deg * 1e7, -1_800_000_000, 1_800_000_000),
+             _clip_int(geo.alt_amsl_m * 1000.0, -(2**31), 2**31 - 1),
+             _clip_int(vn * 100.0, -32767, 32767), _clip_int(ve * 100.0, -32767, 32767),
+             _clip_int(vd * 100.0, -32767, 32767), airspeed_cm, airspeed_cm,
+             _clip_int(sx * k, -32767, 32767), _clip_int(sy * k, -32767, 32767),
+             _clip_int(sz * k, -32767, 32767)),
+        )  # fmt: skip
+
     def hil_state_quaternion(
         self, state: VehicleState, time_us: int, frame: LocalTangentFrame
     ) -> bytes:
@@ -441,16 +533,29 @@ class HilEncoder:
         return self.pack(mavlink2.MAVLink_battery_status_message(*fields))
 
     def write_esc_telemetry(
-        self, state: VehicleState, buf: bytearray, view: memoryview, offset: int
+        self,
+        state: VehicleState,
+        buf: bytearray,
+        view: memoryview,
+        offset: int,
+        gathered: list[float] | None = None,
     ) -> int:
-        """`write` of ESC_TELEMETRY_1_TO_4 with its payload values laid out directly."""
+        """`write` of ESC_TELEMETRY_1_TO_4 with its payload values laid out directly
+        (`gathered`: this step's `gather(state)`, if made)."""
         mav = self._mav
         if not self.lean or mav.signing.sign_outgoing:
             return self.write(_ESC_MSG, self.esc_telemetry_fields(state), buf, view, offset)
         k = _RAD_S_TO_RPM
-        w0, w1, w2, w3 = state.motor_omega_rad_s.tolist()
-        a0, a1, a2, a3 = state.motor_current_a.tolist()
-        cv = _clip_int(state.battery_voltage_v * 100.0, 0, 65535)
+        if gathered is None:
+            w0, w1, w2, w3 = state.motor_omega_rad_s.tolist()
+            a0, a1, a2, a3 = state.motor_current_a.tolist()
+            volts = state.battery_voltage_v
+        else:
+            g = gathered
+            w0, w1, w2, w3 = g[L.V_MOTOR_W : L.V_MOTOR_W + 4]
+            a0, a1, a2, a3 = g[L.V_MOTOR_I : L.V_MOTOR_I + 4]
+            volts = g[L.V_BATT_V]
+        cv = _clip_int(volts * 100.0, 0, 65535)
         seq = mav.seq
         mav.seq = (seq + 1) & 0xFF
         return write_frame(

@@ -8,7 +8,7 @@ Two layers:
   answer without pymavlink objects (`HilDecoder.clean_actuator`); anything else goes the
   general pymavlink way.
 - `HilServer` — the socket edge: accepts one autopilot at a time on either socket, pumps bytes
-  (per step: one poll, one recv_into a preallocated buffer, one sendall), paces with an
+  (per lockstep step: one sendall, one blocking recv_into a preallocated buffer), paces with an
   injected `PacedClock`, handles reconnects and signals.
 
 Protocol, per step (one step = one HIL_SENSOR period, 2500 µs at the default 400 Hz):
@@ -91,6 +91,11 @@ _STEP_BUFFER_BYTES = 2 * sum(
 
 _RECV_BUFFER_BYTES = 1 << 16
 _SEND_TIMEOUT = struct.pack("ll", 5, 0)  # struct timeval: SO_SNDTIMEO of a served client, 5 s
+#: SO_RCVTIMEO of a served client: the longest a lockstep step waits in recv for its answer
+#: before the serve loop looks at the rest (lost answers, stop requests), as its poll timeout.
+_RECV_TIMEOUT = struct.pack("ll", 0, 200_000)
+#: Lockstep steps between two looks at the listeners (a second client is refused then).
+_LISTENER_CHECK_STEPS = 64
 
 
 def _period_us(rate_hz: float) -> int:
@@ -146,6 +151,7 @@ class HilSession:
         self._battery_period_us = _period_us(rates.battery_hz)
         self._esc_period_us = _period_us(rates.esc_hz)
         self._truth_next_us = self._battery_next_us = self._esc_next_us = 0
+        self._extras_next_us = 0  # the earliest of the three: one compare on most steps
         self.on_speed = on_speed
         # One preallocated buffer per step: every frame is packed into it in place and the
         # server sends it with one sendall (`step_frames` returns a view of it).
@@ -213,32 +219,46 @@ class HilSession:
                 "set SIM_STOP_AT later or to 0 to resume"
             )
         state, readings = world.step(self.motor_cmd_norm)
-        t_us = world.time_us
+        t_us = readings.time_us  # = world.time_us
         enc = self.encoder
-        buf = self._out
         view = self._out_view
         off = 0
         if readings.gps_updated and readings.gps is not None:
-            off = enc.write(_GPS, enc.hil_gps_fields(readings.gps, t_us), buf, view, off)
-        if t_us >= self._truth_next_us:
-            self._truth_next_us = _next_due(self._truth_next_us, self._truth_period_us, t_us)
-            fields = enc.hil_state_quaternion_fields(state, t_us, world.sensors.frame)
-            off = enc.write(_STATE_QUATERNION, fields, buf, view, off)
-            off = enc.write_truth(state, t_us, buf, view, off)
-        if t_us >= self._battery_next_us:
-            self._battery_next_us = _next_due(self._battery_next_us, self._battery_period_us, t_us)
-            fields = enc.battery_status_fields(state, world.consumed_mah, world.consumed_j)
-            off = enc.write(_BATTERY, fields, buf, view, off)
-        if t_us >= self._esc_next_us:
-            self._esc_next_us = _next_due(self._esc_next_us, self._esc_period_us, t_us)
-            off = enc.write_esc_telemetry(state, buf, view, off)
+            off = enc.write(_GPS, enc.hil_gps_fields(readings.gps, t_us), self._out, view, off)
+        if t_us >= self._extras_next_us:  # 3 of 4 steps carry only the HIL_SENSOR
+            off = self._write_extras(state, t_us, off)
         self._sensor_start = off
-        off = self._sensor_end = enc.write_hil_sensor(readings, buf, view, off)
+        off = self._sensor_end = enc.write_hil_sensor(readings, self._out, view, off)
         self.last_sensor_us = t_us
         self._drops_at_step = self.decoder.counters.drops
         self.awaiting_answer = True
         self.steps_sent += 1
         return view[:off]
+
+    def _write_extras(self, state, t_us: int, off: int) -> int:
+        """The truth (HIL_STATE_QUATERNION + TRUTH), BATTERY_STATUS and ESC frames due at
+        `t_us`, in that order, written at `off`; returns the end."""
+        world = self.world
+        enc = self.encoder
+        buf = self._out
+        view = self._out_view
+        truth_due = t_us >= self._truth_next_us
+        esc_due = t_us >= self._esc_next_us
+        g = enc.gather(state) if truth_due or esc_due else None  # one read of the state
+        if truth_due:
+            self._truth_next_us = _next_due(self._truth_next_us, self._truth_period_us, t_us)
+            frame = world.sensors.frame
+            off = enc.write_state_quaternion(state, t_us, frame, buf, view, off, g)
+            off = enc.write_truth(state, t_us, buf, view, off, g)
+        if t_us >= self._battery_next_us:
+            self._battery_next_us = _next_due(self._battery_next_us, self._battery_period_us, t_us)
+            fields = enc.battery_status_fields(state, world.consumed_mah, world.consumed_j)
+            off = enc.write(_BATTERY, fields, buf, view, off)
+        if esc_due:
+            self._esc_next_us = _next_due(self._esc_next_us, self._esc_period_us, t_us)
+            off = enc.write_esc_telemetry(state, buf, view, off, g)
+        self._extras_next_us = min(self._truth_next_us, self._battery_next_us, self._esc_next_us)
+        return off
 
     @property
     def last_sensor_frame(self) -> bytes:
@@ -537,22 +557,72 @@ class HilServer:
 
     def _configure(self, conn: socket.socket) -> None:
         """Socket options of a served client: no Nagle on TCP, 1 MiB buffers, blocking I/O
-        with a 5 s kernel send timeout (a client that stops reading for 5 s is dropped)."""
+        with a 5 s kernel send timeout (a client that stops reading for 5 s is dropped) and a
+        200 ms receive timeout (the lockstep wait for an answer, `_lockstep_run`)."""
         if conn.family != socket.AF_UNIX:
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         for opt in (socket.SO_RCVBUF, socket.SO_SNDBUF):
             conn.setsockopt(socket.SOL_SOCKET, opt, 1 << 20)
         # Blocking, without Python's socket timeout: with one, every send and recv polls first
-        # (two more system calls per step). Reads happen only after poll() said readable.
+        # (two more system calls per step). The kernel's own timeouts bound the waits instead:
+        # a lockstep step waits for its answer in recv_into (SO_RCVTIMEO), other reads happen
+        # after poll() said readable.
         conn.setblocking(True)
         conn.setsockopt(socket.SOL_SOCKET, socket.SO_SNDTIMEO, _SEND_TIMEOUT)
+        conn.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, _RECV_TIMEOUT)
+
+    def _lockstep_run(self, conn: socket.socket, clock: PacedClock) -> bool:
+        """Lockstep steps back to back while each is due at once: per step one sendall and one
+        blocking recv_into (the answer; SO_RCVTIMEO bounds the wait), no poll.
+
+        Returns False if the client closed the connection, True when the loop must look
+        again: the next step is not due yet (paced: returns right after sending, so the
+        caller's sleep until the step is due is the one wake-up), the session is not ready
+        (no answer yet, corrupt input, SIM_STOP_AT), lockstep or the speed changed, a stop was
+        asked, or `_LISTENER_CHECK_STEPS` steps went by (a second client knocking is answered
+        by the caller's poll).
+        """
+        session = self.session
+        world = session.world
+        step_frames = session.step_frames
+        receive = session.receive
+        sendall = conn.sendall
+        recv_into = conn.recv_into
+        rbuf, rview = self._rbuf, self._rview
+        # Unpaced stays unpaced: the speed changes only through lockstep (the loop ends when
+        # it does) or a SIM_SPEEDUP PARAM_SET (its PARAM_VALUE reply ends the loop too).
+        paced = clock.speed is not None
+        step_us = world.step_us
+        for _ in range(_LISTENER_CHECK_STEPS):
+            sendall(step_frames())
+            if paced and clock.delay_s(world.time_us + step_us) > 0.0:
+                # the next step is not due yet: the caller sleeps until it is, then reads the
+                # answer (one wake-up per pacing quantum, not one for the answer and one more)
+                return True
+            try:
+                n = recv_into(rbuf)
+            except (BlockingIOError, InterruptedError):  # no answer within the receive timeout
+                return True
+            if not n:
+                return False
+            reply = receive(rview[:n])
+            if reply:
+                sendall(reply)
+                return True
+            # ready() in lockstep: answered and not held at SIM_STOP_AT
+            if session.awaiting_answer or world.held or self._stop or not session.lockstep:
+                return True
+        return True
 
     def _serve(self, conn: socket.socket) -> socket.socket | None:
         """Serve one client until it leaves; returns a client that connected as it left.
 
-        Per lockstep step the loop makes three system calls: poll (the answer, or a second
-        client, or a timeout), one recv_into the preallocated buffer, one sendall of the
-        step's frames (paced: a sleep until the step is due comes first, see below).
+        Lockstep steps that are due at once (`--speed max`, or within a pacing quantum) run
+        in `_lockstep_run`: two system calls per step, one sendall of the step's frames and
+        one blocking recv_into the preallocated buffer for the answer; a zero-timeout poll of
+        every socket (a second client, anything else) after at most `_LISTENER_CHECK_STEPS`
+        of them. Otherwise (paced: a sleep until the step is due comes first, see below) one
+        poll waits for the answer, a second client or the timeout, then one recv_into.
         Everything that is not the step (handshake, lost answers, SIM_STOP_AT) is looked at
         only while the session is not ready.
         """
@@ -596,9 +666,12 @@ class HilServer:
                         clock.set_speed(self._effective_speed(), world.time_us)
                     delay_s = clock.delay_s(world.time_us + world.step_us)
                     if delay_s <= 0.0:
-                        sendall(session.step_frames())
-                        if not session.lockstep:
-                            timeout_ms = 0.0
+                        if session.lockstep:
+                            if not self._lockstep_run(conn, clock):
+                                return None  # the client closed the connection
+                        else:
+                            sendall(session.step_frames())
+                        timeout_ms = 0.0  # look at every socket now, then go on
                     else:
                         timeout_ms = min(delay_s, 0.2) * 1000.0
                 else:

@@ -160,9 +160,44 @@ def _stop_pair(fcu: subprocess.Popen, sim, gcs) -> None:
     gcs.close()
 
 
+#: Default ATTITUDE rate of a GCS link (ArduCopter's EXTRA1 stream group), Hz of sim time.
+ATTITUDE_HZ = 10.0
+#: Receive buffer of the bench's GCS socket: room for seconds of the fcu's telemetry.
+GCS_RCVBUF_BYTES = 4 << 20
+
+
+def _attitude_times_over(gcs: socket.socket, rx, wall_s: float) -> list[tuple[float, float]]:
+    """Every ATTITUDE (its sim time s, wall time it was read) the fcu sends for `wall_s` of
+    wall time, read every 20 ms.
+
+    The fcu sends one datagram per message, ~50 per sim second, so at 20x real time ~1000 a
+    wall second; a default 208 KiB UDP receive buffer holds ~256 of them (each costs ~800
+    bytes of kernel memory) and then drops the newest. Reading once after a long sleep found
+    the ATTITUDE of the moment the buffer filled, not the latest: the stall this bench showed
+    (0.46x real time in 2 of 5 runs) while the sim stepped at full speed. Reading often, into
+    a large buffer, loses none (the caller checks the count against the stream rate).
+    """
+    gcs.setblocking(False)
+    end = time.monotonic() + wall_s
+    seen: list[tuple[float, float]] = []
+    while True:
+        now = time.monotonic()
+        try:
+            while True:
+                for msg in rx.parse_buffer(gcs.recv(65536)) or []:
+                    if msg.get_type() == "ATTITUDE":
+                        seen.append((msg.time_boot_ms / 1000.0, now))
+        except BlockingIOError:
+            pass
+        if now >= end:
+            return seen
+        time.sleep(0.02)
+
+
 def test_real_fcu_lockstep_real_time_factor():
     sim = start_sim("--airframe", "kisilowski2020")
     gcs = _free_udp_port()
+    gcs.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, GCS_RCVBUF_BYTES)
     port = gcs.getsockname()[1]
     params = Path(tempfile.mkdtemp(prefix="bench-fcu-")) / "bench.parm"
     fcu = subprocess.Popen(
@@ -174,17 +209,19 @@ def test_real_fcu_lockstep_real_time_factor():
     rx = mavlink2.MAVLink(None)
     try:
         _wait_sim_time(gcs, rx)
-        time.sleep(2.0)  # warm-up
-        t0_sim, t0_wall = _wait_sim_time(gcs, rx)
-        time.sleep(10.0)
-        t1_sim, t1_wall = _wait_sim_time(gcs, rx)
+        _attitude_times_over(gcs, rx, 2.0)  # warm-up
+        seen = _attitude_times_over(gcs, rx, 10.0)
     finally:
         _stop_pair(fcu, sim, gcs)
+    (t0_sim, t0_wall), (t1_sim, t1_wall) = seen[0], seen[-1]
     rtf = (t1_sim - t0_sim) / (t1_wall - t0_wall)
     print(
         f"\nHIL lockstep with the real fcu (disarmed, 400 Hz, sim --speed max): real-time factor "
-        f"{rtf:.2f}x, {rtf / STEP_S:,.0f} steps/s, {STEP_S / rtf * 1e6:.0f} µs per step"
+        f"{rtf:.2f}x, {rtf / STEP_S:,.0f} steps/s, {STEP_S / rtf * 1e6:.0f} µs per step "
+        f"({len(seen)} ATTITUDE over {t1_sim - t0_sim:.1f} sim s)"
     )
+    # the figure is only true if no telemetry was lost on the way (see _attitude_times_over)
+    assert len(seen) == pytest.approx((t1_sim - t0_sim) * ATTITUDE_HZ + 1, abs=2)
     assert rtf > 0
 
 
@@ -385,3 +422,177 @@ def test_real_fcu_cpu_per_cycle_over_tcp_and_unix_socket():
         rtf = max(v[2] for v in values)
         print(f"  HIL over {kind:<5} fcu {fcu_us:6.1f}  sim {sim_us:6.1f}  (~{rtf:.1f}x real time)")
     assert all(v[0] > 0 for values in rows.values() for v in values)
+
+
+class _InProcessSim:
+    """The sim's `HilSession` behind a socket-shaped object, for `HilClientLink._sock`: the
+    fcu's `sendall` of its answer steps the session (timed apart), `recv_into` hands over the
+    next step's frames. No system calls on the HIL side: what is left is the fcu's own work."""
+
+    def __init__(self, session: HilSession) -> None:
+        self.session = session
+        session.connect()
+        self.pending = bytearray(session.step())
+        self.sim_s = 0.0
+        self._readable = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # select() sees data
+        self._readable.bind(("127.0.0.1", 0))
+        self._readable.sendto(b"x", self._readable.getsockname())
+
+    def fileno(self) -> int:
+        return self._readable.fileno()
+
+    def sendall(self, raw) -> None:
+        t0 = time.thread_time()
+        self.session.receive(raw)
+        if self.session.ready():
+            self.pending += self.session.step_frames()
+        self.sim_s += time.thread_time() - t0
+
+    def recv_into(self, view, nbytes: int = 0, flags: int = 0) -> int:
+        n = len(self.pending)
+        if not n:
+            raise BlockingIOError
+        view[:n] = self.pending
+        del self.pending[:]
+        return n
+
+    def close(self) -> None:
+        self._readable.close()
+
+
+def test_fcu_runtime_cpu_per_cycle_around_autopilot_step_in_process(tmp_path):
+    """The fcu's whole runtime (`build_fcu`: every protocol, two UDP GCS links streaming their
+    default telemetry) on a GUIDED hover, the sim in process behind `_InProcessSim`: thread CPU
+    per 400 Hz cycle spent outside `Autopilot.step` and outside the sim (the brief C figure
+    without the HIL system calls), min over 8 blocks of 4 s of sim time."""
+    from fcu.app import FcuConfig, build_fcu
+    from fcu.core import CopterMode
+
+    sinks = [_free_udp_port() for _ in range(2)]
+    for s in sinks:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+    cfg = FcuConfig(sim=("127.0.0.1", 9), outs=[s.getsockname()[:2] for s in sinks],
+                    tcp_port=None, params_path=tmp_path / "fcu.parm")  # fmt: skip
+    runtime, _ = build_fcu(cfg)
+    airframe = load_airframe("kisilowski2020")
+    model = VehicleModel(airframe, physics_rate_hz=1200.0)
+    sensors = SensorSuite(SensorConfig(), np.random.default_rng(0), DEFAULT_HOME)
+    sim = _InProcessSim(HilSession(SimWorld(model, sensors, step_us=2500), warn=None))
+    runtime.hil._sock = sim  # type: ignore[assignment]
+    runtime.hil._reset_receive()
+    runtime._sim_was_connected = True
+    runtime.gcs.sim_link_changed(connected=True)
+    step_s = [0.0]
+    core_step = runtime.autopilot.step
+
+    def timed_step(frame):
+        t0 = time.thread_time()
+        out = core_step(frame)
+        step_s[0] += time.thread_time() - t0
+        return out
+
+    runtime.autopilot.step = timed_step
+
+    drain_s = [0.0]  # the bench's own reading of the GCS sockets, taken out of the figure
+
+    def run(cycles: int, until=lambda: False) -> None:
+        end = runtime.cycles + cycles
+        passes = 0
+        while runtime.cycles < end and not until():
+            runtime.run_once()
+            passes += 1
+            if passes % 10 == 0:
+                t0 = time.thread_time()
+                for s in sinks:
+                    try:
+                        while True:
+                            s.recv(65536, socket.MSG_DONTWAIT)
+                    except BlockingIOError:
+                        pass
+                drain_s[0] += time.thread_time() - t0
+
+    ap = runtime.autopilot
+    run(400 * 60, lambda: not ap.prearm_failures() and ap.status.health.horiz_pos_ok)
+    assert (ap.set_mode(CopterMode.GUIDED), ap.arm(), ap.takeoff(10.0)) == (0, 0, 0)
+    run(400 * 12)
+    rows = []
+    for _ in range(8):
+        step_s[0] = sim.sim_s = drain_s[0] = 0.0
+        c0, t0 = runtime.cycles, time.thread_time()
+        run(400 * 4)
+        n = runtime.cycles - c0
+        total = time.thread_time() - t0
+        rest_s = total - step_s[0] - sim.sim_s - drain_s[0]
+        rows.append((rest_s / n * 1e6, step_s[0] / n * 1e6))
+    rest_us, step_us = min(r[0] for r in rows), min(r[1] for r in rows)
+    print(f"\nfcu runtime in process, GUIDED hover at {-ap.status.nav.pos_ned_m[2]:.1f} m: "
+          f"{rest_us:.1f} µs CPU per cycle outside Autopilot.step ({step_us:.1f} µs) and the "
+          "sim (min of 8 blocks; no HIL system calls)")  # fmt: skip
+    sim.close()
+    for s in sinks:
+        s.close()
+    for link in runtime.gcs.links:
+        link.close()
+    assert rest_us > 0 and abs(-ap.status.nav.pos_ned_m[2] - 10.0) < 1.0
+
+
+def _sim_cpu_split_s(pid: int) -> tuple[float, float]:
+    """(user, system) CPU seconds of a process so far (Linux /proc; NaN elsewhere)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return math.nan, math.nan
+    tick = os.sysconf("SC_CLK_TCK")
+    return int(fields[11]) / tick, int(fields[12]) / tick
+
+
+def _answer_steps(link: HilClientLink, dec: FcuHilDecoder, steps: int, hover: float) -> None:
+    """Answer `steps` HIL_SENSORs on `link` with hover commands, as the fcu's link does."""
+    done = 0
+    while done < steps:
+        link.receive(wait=True)
+        while (frame := link.next_frame(dec, _ignore)) is not None:
+            link.send_actuator(frame.time_us, (hover,) * 4, True)
+            done += 1
+
+
+def test_sim_process_cpu_per_lockstep_step_against_the_fcu_link():
+    """The sim process's CPU per lockstep step (user and system, from /proc) at --speed max,
+    hovering at 10 m, answered by the fcu's own HIL link (`HilClientLink`: lean decode, lean
+    answer) so the client costs little; with the in-process cost of `SimWorld.step` (physics
+    and sensors) beside it, the rest is the sim's per-step overhead (packing, answer decode,
+    socket calls). Best of 3 runs of 8000 steps."""
+    airframe = load_airframe("kisilowski2020")
+    hover = VehicleModel(airframe).hover_throttle()
+    model = VehicleModel(airframe, spawn_alt_m=10.0, physics_rate_hz=1200.0)
+    sensors = SensorSuite(SensorConfig(), np.random.default_rng(0), DEFAULT_HOME)
+    world = SimWorld(model, sensors, step_us=2500, spawn_alt_m=10.0)
+    for _ in range(400):
+        world.step((hover,) * 4)
+    world_us = _min_us(lambda: world.step((hover,) * 4), 2000, 5)
+    best = (math.inf, math.inf, math.inf)
+    steps = 8000
+    for _ in range(3):
+        sim = start_sim("--airframe", "kisilowski2020", "--spawn-alt", "10")
+        try:
+            link = HilClientLink("hil", (sim.host, sim.port), 1, 1, recv_timeout_s=5.0)
+            assert link.connect(5.0)
+            dec = FcuHilDecoder()
+            _answer_steps(link, dec, 800, hover)  # warm-up
+            user0, sys0 = _sim_cpu_split_s(sim.proc.pid)
+            _answer_steps(link, dec, steps, hover)
+            user1, sys1 = _sim_cpu_split_s(sim.proc.pid)
+            link.close()
+        finally:
+            sim.stop()
+        user_us, sys_us = (user1 - user0) / steps * 1e6, (sys1 - sys0) / steps * 1e6
+        if user_us + sys_us < sum(best[:2]):
+            best = (user_us, sys_us, user_us + sys_us)
+    print(
+        f"\nsim process, lockstep against the fcu's HIL link, --speed max (best of 3 x {steps}):"
+        f" {best[2]:.1f} µs CPU per step (user {best[0]:.1f}, system {best[1]:.1f}); "
+        f"SimWorld.step in process {world_us:.1f} µs -> per-step overhead "
+        f"{best[2] - world_us:.1f} µs"
+    )
+    assert best[2] > 0

@@ -19,7 +19,15 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from sim.geo import DEFAULT_HOME, LocalTangentFrame
 from sim.hil_codec import decode_actuator_payload, hil_sensor_frame, split_frames, x25_crc
 from sim.hil_messages import HilDecoder, HilEncoder, fields_updated
-from sim.sensors import SensorConfig, SensorSuite
+from sim.physics.view import VehicleView
+from sim.sensors import (
+    BaroReading,
+    ImuReading,
+    MagReading,
+    SensorConfig,
+    SensorReadings,
+    SensorSuite,
+)
 from tests.unit.sim.test_sensors import make_state
 
 NAN = float("nan")
@@ -194,3 +202,54 @@ def test_lean_encoder_writes_pymavlinks_bytes_for_every_sim_message(seed):
         assert lean.truth_array(state, t) == ref.truth_array(state, t)
         assert lean.esc_telemetry(state) == ref.esc_telemetry(state)
         assert lean.battery_status(state, 10.0, 20.0) == ref.battery_status(state, 10.0, 20.0)
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered in cast:RuntimeWarning")  # 1e39
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_in_place_sensor_and_state_frames_are_pymavlinks_bytes_for_any_values(seed):
+    """`write_hil_sensor` (its trim computed from the updated bits) and the 100 Hz frames from
+    one read of a live view (`gather`) against pymavlink, over readings with every
+    combination of updated sensors (none too), NaN, infinities and zeros, and views holding
+    the same; TRUTH packed from the gathered floats equals numpy's cast, beyond float32 too."""
+    rng = np.random.default_rng(seed)
+    lean, ref = HilEncoder(lean=True), HilEncoder(lean=False)
+    frame = LocalTangentFrame(DEFAULT_HOME)
+    buf = bytearray(512)
+    out = memoryview(buf)
+    for i in range(200):
+        vec = [_value(rng) for _ in range(10)]
+        r = SensorReadings(
+            time_us=int(rng.integers(0, 2**50)),
+            imu=ImuReading(tuple(vec[0:3]), tuple(vec[3:6])),
+            baro=BaroReading(_value(rng), _value(rng), _value(rng)),
+            mag=MagReading(tuple(vec[6:9])),
+            gps=None,
+            imu_updated=bool(i & 1),
+            baro_updated=bool(i & 2),
+            mag_updated=bool(i & 4),
+            gps_updated=False,
+        )
+        end = lean.write_hil_sensor(r, buf, out, 7)
+        assert bytes(buf[7:end]) == ref.hil_sensor(r)
+        view = VehicleView()
+        view.buf[:] = [_value(rng) if rng.random() < 0.3 else rng.normal(0, 40) for _ in view.buf]
+        end = lean.write_state_quaternion(view, r.time_us, frame, buf, out, 3)
+        assert bytes(buf[3:end]) == ref.hil_state_quaternion(view, r.time_us, frame)
+        gathered = lean.gather(view)
+        lean._mav.seq = ref._mav.seq  # from here on: several lean frames per reference frame
+        end = lean.write_state_quaternion(view, r.time_us, frame, buf, out, 3, gathered)
+        assert bytes(buf[3:end]) == ref.hil_state_quaternion(view, r.time_us, frame)
+        lean._mav.seq = ref._mav.seq
+        end = lean.write_esc_telemetry(view, buf, out, 5, gathered)
+        assert bytes(buf[5:end]) == ref.esc_telemetry(view)
+        if i % 5 == 0:
+            view.buf[int(rng.integers(1, 41))] = 1e39  # beyond float32: TRUTH carries inf
+        else:
+            lean._mav.seq = ref._mav.seq
+            end = lean.write_truth(view, r.time_us, buf, out, 0, lean.gather(view))
+            assert bytes(buf[:end]) == ref.truth_array(view, r.time_us)
+        lean._mav.seq = 0  # the two TRUTH frames below share one sequence number
+        packed = bytes(buf[: lean.write_truth(view, r.time_us, buf, out, 0, lean.gather(view))])
+        lean._mav.seq = 0
+        assert packed == bytes(buf[: lean.write_truth(view, r.time_us, buf, out, 0)])  # numpy
+        lean._mav.seq = ref._mav.seq

@@ -7,6 +7,7 @@ import io
 import os
 import socket
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -100,6 +101,36 @@ def test_sim_does_not_step_without_the_answer(served):
     assert not [m for m in client.pending if m.get_type() == "HIL_SENSOR"]
     client.send(actuator(second.time_usec, [0.0] * 4, flags=1))
     assert client.next("HIL_SENSOR").time_usec == second.time_usec + 2500
+    client.close()
+
+
+def test_client_that_answers_after_the_handshake_expired_gets_full_speed_lockstep(served):
+    """A client that connects, then boots for longer than the handshake (the fcu loading its
+    kernels), gets sensors streamed in real time meanwhile; once it answers in lockstep the
+    sim waits for every answer and steps unpaced (`--speed max`), not at the stream's 1x."""
+    start, world, _, _ = served
+    server = start(handshake_s=0.05)
+    client = Client(server.address[1])
+    deadline = time.monotonic() + 10.0  # the handshake runs out; sensors stream in real time
+    while (server.session.handshake or world.steps < 40) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert world.steps >= 40 and not server.session.handshake
+    received = 0
+    for _ in range(600):  # answer each sensor as it comes, backlog first, like the fcu
+        msg = client.next("HIL_SENSOR")
+        received += 1
+        client.send(actuator(msg.time_usec, [0.0] * 4, flags=1))
+    last = client.next("HIL_SENSOR")  # not answered: the sim must stop here
+    received += 1
+    client.send(
+        mavlink2.MAVLink_param_request_read_message(1, 51, b"SIM_SPEEDUP", -1).pack(AUTOPILOT)
+    )
+    assert client.next("PARAM_VALUE").param_id == "SIM_SPEEDUP"
+    assert not [m for m in client.pending if m.get_type() == "HIL_SENSOR"]
+    assert world.steps == received  # every sensor sent was seen, none after the unanswered one
+    assert server.session.lockstep and server.clock.speed is None  # unpaced
+    client.send(actuator(last.time_usec, [0.0] * 4, flags=1))
+    assert client.next("HIL_SENSOR").time_usec == last.time_usec + 2500
     client.close()
 
 

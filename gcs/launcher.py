@@ -94,6 +94,10 @@ DEFAULT_SIM_LINK = "tcp"
 #: measure, interleaved). 50 ms keeps telemetry bursts and command latency well under what a
 #: GCS shows (10 Hz streams) while cutting that cost by a quarter.
 FLEET_PACE_QUANTUM_MS = 50.0
+STOP_S = 5.0  # a child's time to exit after SIGTERM before it is killed
+#: ... and a recording fcu's: beyond the recorder's own 30 s wait for its worker (logs.recorder),
+#: so the launcher never cuts a file the fcu is still finishing.
+RECORDING_STOP_S = 40.0
 
 
 @dataclass
@@ -104,6 +108,7 @@ class Child:
     proc: subprocess.Popen[str]
     seen: dict[str, str] = field(default_factory=dict)
     ended: bool = False  # its output reached end of file (it exited)
+    stop_s: float = 5.0  # how long it may take to exit after SIGTERM before it is killed
 
 
 @dataclass(frozen=True)
@@ -506,17 +511,35 @@ def _reader(child: Child, lines: queue.Queue[tuple[str, str | None]], echo: bool
     lines.put((child.name, None))
 
 
-def _stop(children: list[Child], timeout_s: float = 5.0) -> None:
+def _stop(children: list[Child]) -> None:
+    """SIGTERM every child, then kill whichever is still running after its `stop_s`.
+
+    A recording fcu gets `RECORDING_STOP_S`: on SIGTERM it hands the recorder worker everything
+    still queued and waits for the MCAP footer. On a loaded machine that queue can hold several
+    seconds of flight, and a kill at 5 s cut the file short (seen by the determinism e2e test).
+    """
     for c in children:
         if c.proc.poll() is None:
             c.proc.send_signal(signal.SIGTERM)
-    deadline = time.monotonic() + timeout_s
-    for c in children:
+    start = time.monotonic()
+    told = False
+    for c in sorted(children, key=lambda c: c.stop_s):
+        deadline = start + c.stop_s
         try:
-            c.proc.wait(max(0.1, deadline - time.monotonic()))
+            c.proc.wait(max(0.1, min(deadline, start + 2.0) - time.monotonic()))
         except subprocess.TimeoutExpired:
-            c.proc.kill()
-            c.proc.wait()
+            if not told and c.stop_s > 2.0:
+                told = True
+                print(
+                    f"quadsitl: waiting up to {c.stop_s:g} s for {c.name} to finish writing",
+                    file=sys.stderr,
+                    flush=True,
+                )
+            try:
+                c.proc.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                c.proc.kill()
+                c.proc.wait()
 
 
 def pair_cpus(n_pairs: int, allowed: set[int] | None) -> list[int | None]:
@@ -679,13 +702,16 @@ def _supervise(
             others = ",".join(str(c) for c in sorted(allowed - {cpu}))
             env_of[plan.fcu_name] = dict(env, QUADSITL_RECORDER_CPUS=others)
 
+    # A recording fcu may take longer to stop: it finishes its MCAP file first (see _stop).
+    stop_s_of = {} if args.no_record else {p.fcu_name: RECORDING_STOP_S for p in plans}
+
     def spawn(name: str, cmd: list[str]) -> Child:
         proc = subprocess.Popen(
             cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
             env=env_of.get(name, env), bufsize=1,
         )  # fmt: skip
         pin_process(proc.pid, cpu_of.get(name))  # before the interpreter is up: inherited by all
-        child = Child(name, proc)
+        child = Child(name, proc, stop_s=stop_s_of.get(name, STOP_S))
         children.append(child)
         threading.Thread(target=_reader, args=(child, lines, not args.quiet), daemon=True).start()
         return child

@@ -216,17 +216,28 @@ def test_mavproxy_sets_up_signing_and_arms_while_forged_frames_are_refused(tmp_p
             wrong.write(arm_frame(wrong.mav))
             fwd.replay(captured[-1])
             time.sleep(0.05)
-        # Sim time passes (>= 3 health reports) while the signed peer keeps listening.
+        # The signed peer keeps listening until the link-health report has counted every attack
+        # and then for 3 s of sim time more. (Starting the 3 s at the first message after the
+        # attacks could end them before the once-per-sim-second report at 10-20x real time.)
         first_ms: list[int] = []
+        reported: dict[str, int] = {}
 
-        def three_sim_seconds(msg) -> bool:
+        def reported_then_three_sim_seconds(msg) -> bool:
             t_ms = getattr(msg, "time_boot_ms", None)
             if t_ms is None:
                 return False
-            first_ms[:] = first_ms or [t_ms]
+            if msg.get_type() == "NAMED_VALUE_INT":
+                reported[msg.name] = msg.value
+            if not first_ms:
+                if reported.get("sig_unsign") == ATTACKS and reported.get("sig_badsig") == ATTACKS:
+                    first_ms[:] = [t_ms]
+                return False
             return t_ms - first_ms[0] >= 3000
 
-        after = read_until(peer, three_sim_seconds, "3 s of sim time", WALL_GUARD_S)
+        after = read_until(
+            peer, reported_then_three_sim_seconds, "the attack report, then 3 s of sim time",
+            WALL_GUARD_S,
+        )  # fmt: skip
         heartbeats = [m for m in after if vehicle_heartbeat(m)]
         assert len(heartbeats) >= 3 and not any(is_armed(m) for m in heartbeats)
         unverified = [m.get_type() for m in after if not verified(m)]

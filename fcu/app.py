@@ -170,7 +170,8 @@ class RecordingTap:
             if t >= self._next_internals_us:
                 self._next_internals_us = t + INTERNALS_PERIOD_US
                 if self._internals is not None:
-                    self._internals(t, autopilot.internals())
+                    # plain dicts: the same JSON as internals()' records, ~3x cheaper to encode
+                    self._internals(t, autopilot.internals_plain())
                     return
                 topics = _internals_topics(autopilot.internals())
                 if self._controllers is not None:

@@ -308,23 +308,27 @@ def test_internals_snapshot_writes_what_the_split_into_controllers_writes(tmp_pa
     autopilot = Autopilot(ParameterStore(None), frame="X")
     snapshot = autopilot.internals()
     paths = {}
-    for how in ("split", "snapshot"):
+    for how in ("split", "snapshot", "plain"):  # plain: the tap's internals_plain() form
         paths[how] = tmp_path / f"{how}.mcap"
         with FlightRecorder(paths[how], start_epoch_us=START_EPOCH_US) as rec:
             for i in range(3):
                 if how == "split":
                     rec.controllers(i * 20_000, _internals_topics(snapshot))
-                else:
+                elif how == "snapshot":
                     rec.internals(i * 20_000, snapshot)
-    split, snap = open_recording(paths["split"]), open_recording(paths["snapshot"])
-    assert snap.message_counts() == split.message_counts()
-    assert len(snap.message_counts()) >= 8
-    assert [(c.topic, t, bytes(d)) for c, t, d in snap.messages()] == [
-        (c.topic, t, bytes(d)) for c, t, d in split.messages()
-    ]
-    assert {c.topic: c.schema_data for c in snap.channels.values()} == {
-        c.topic: c.schema_data for c in split.channels.values()
-    }
+                else:
+                    rec.internals(i * 20_000, autopilot.internals_plain())
+    split = open_recording(paths["split"])
+    for how in ("snapshot", "plain"):
+        snap = open_recording(paths[how])
+        assert snap.message_counts() == split.message_counts()
+        assert len(snap.message_counts()) >= 8
+        assert [(c.topic, t, bytes(d)) for c, t, d in snap.messages()] == [
+            (c.topic, t, bytes(d)) for c, t, d in split.messages()
+        ]
+        assert {c.topic: c.schema_data for c in snap.channels.values()} == {
+            c.topic: c.schema_data for c in split.channels.values()
+        }
     with FlightRecorder(tmp_path / "bad.mcap", start_epoch_us=0, backend="thread") as rec:
         with pytest.raises(TypeError, match="must be a mapping"):
             rec.internals(0, [1.0])

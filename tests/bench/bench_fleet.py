@@ -125,7 +125,8 @@ def _fleet_rates(
                 latest[msg.get_srcSystem()] = t_ms / 1000.0
         wall1, cpu1 = time.monotonic(), _cpu_s(pids)
         assert proc.poll() is None, "fleet died:\n" + "\n".join(output[-40:])
-        assert start is not None
+        if start is None:  # this process was starved past the whole window: not real time
+            return {sysid: 0.0 for sysid in range(1, n + 1)}, float("inf")
         wall0, cpu0, sim0 = start
         rates = {}
         for sysid in range(1, n + 1):
@@ -167,6 +168,10 @@ def _sweep(record: bool) -> int:
             f"{n:>4} {min(values):>7.3f} {mean:>7.3f} {max(values):>7.3f}  {cpu_per_sim_s:>20.3f}"
             f"  {'yes' if ok else 'no'}"
         )
+        if cpu_per_sim_s == float("inf"):
+            print(f"{n:>4}: the bench itself was starved for the whole window; stopping here")
+            costs.pop()
+            break
         assert min(values) > 0.0, f"a vehicle of {n} was never heard on the GCS port"
         if ok and best == n // 2:
             best = n

@@ -42,6 +42,9 @@ from fcu.link.vehicle_commands import VehicleCommands
 from fcu.runtime import HIL_WAIT_S, FcuRuntime
 
 INTERNALS_PERIOD_US = 20_000  # controller internals to the log at 50 Hz of sim time
+# what `refresh` hands `RecordingTap.cycle` for "a truth array came" when the recorder builds
+# /sim/truth from the HIL frames itself (the values are not read then)
+_TRUTH_CAME = (0, ())
 
 
 @dataclass
@@ -277,23 +280,36 @@ def build_fcu(cfg: FcuConfig, *, on_ready=None) -> tuple[FcuRuntime, object]:
         autopilot = Autopilot(params, frame=cfg.frame)
         gcs = GcsEndpoint(links, cfg.sysid)
         telemetry = MissionTelemetrySource(autopilot, sysid=cfg.sysid, pid_mask=_pid_mask(params))
-        last_state = {"armed": False, "mode": -1}
+        # the last cycle's arming state and mode object, and the mode number recorded last
+        last_state: list = [False, None, -1]
+        truth_by_recorder = tap is not None and tap.truth_by_recorder
 
         def refresh(frame: SensorFrame) -> None:
             # Registered before the protocols, so they all see this cycle's data.
             runtime = runtime_ref[0]
+            decoder = runtime.decoder
+            esc_rpm = decoder.esc_rpm
             telemetry.on_frame(frame, runtime.last_outputs)
-            telemetry.esc_rpm = runtime.decoder.esc_rpm
+            telemetry.esc_rpm = esc_rpm
             if tap is None:
                 return
-            tap.cycle(frame, autopilot, runtime.decoder.esc_rpm, runtime.decoder.truth_array)
-            runtime.decoder.truth_array = None
-            armed, mode = autopilot.armed, int(autopilot.mode.number)
-            if armed != last_state["armed"]:
+            if truth_by_recorder:
+                # the recorder takes the values from the HIL frames: only whether one came
+                # matters, so the array is not unpacked here (`tap.cycle` does not read it)
+                truth_array = _TRUTH_CAME if decoder.has_truth_array else None
+            else:
+                truth_array = decoder.truth_array
+            tap.cycle(frame, autopilot, esc_rpm, truth_array)
+            decoder.truth_array = None
+            armed, mode_object = autopilot.armed, autopilot.mode
+            if armed is last_state[0] and mode_object is last_state[1]:
+                return  # the same objects as last cycle: no arm or mode event
+            mode = int(mode_object.number)
+            if armed != last_state[0]:
                 recorder.event(frame.time_us, "arm" if armed else "disarm", {"mode": mode})
-            if mode != last_state["mode"]:
-                recorder.event(frame.time_us, "mode", {"mode": mode, "name": autopilot.mode.name})
-            last_state.update(armed=armed, mode=mode)
+            if mode != last_state[2]:
+                recorder.event(frame.time_us, "mode", {"mode": mode, "name": mode_object.name})
+            last_state[:] = (armed, mode_object, mode)
 
         gcs.on_each_cycle(refresh)
         on_text = None

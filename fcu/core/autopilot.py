@@ -253,6 +253,7 @@ class Autopilot:
 
     def _text(self, severity: Severity, text: str) -> None:
         self._statustext.append((int(severity), text[:50]))
+        self.ctx.changes += 1
 
     # ------------------------------------------------------------------------------------------
     def step(self, frame: SensorFrame) -> MotorOutputs:
@@ -542,6 +543,7 @@ class Autopilot:
                     self._text(Severity.CRITICAL, f)
                 return CommandResult.FAILED
         self.armed = True
+        self.ctx.changes += 1
         nav = self.estimator.state
         if not self._home_locked:  # ArduCopter re-sets home at arming unless DO_SET_HOME locked it
             home = self._home_from_ekf()
@@ -575,6 +577,7 @@ class Autopilot:
         if not self.armed:
             return
         self.armed = False
+        self.ctx.changes += 1
         self.ctx.armed = False
         self.ctx.auto_armed = False
         self._disarm_timer_s = 0.0
@@ -626,6 +629,7 @@ class Autopilot:
             return CommandResult.DENIED
         self._mode.exit()
         self._mode = new
+        self.ctx.changes += 1
         if not announce:
             self._text(Severity.CRITICAL, f"Failsafe: mode {new.name}")
         return CommandResult.ACCEPTED
@@ -844,6 +848,7 @@ class Autopilot:
                 self._text(Severity(ev[1]), ev[2])
             elif kind == "reached":
                 self._reached.append(int(ev[1]))
+                self.ctx.changes += 1
             elif kind == "home_here":
                 n = self.estimator.state
                 if n.origin_set:
@@ -1105,6 +1110,13 @@ class Autopilot:
             throttle_hover=self.alt_ctl.throttle_hover,
             failsafe_gcs=self.gcs_failsafe.active,
         )
+
+    @property
+    def changes(self) -> int:
+        """A counter bumped whenever the arming state, the mode, the STATUSTEXT queue, the
+        reached-item queue or the mission progress (`mission_progress`) changes: a per-cycle
+        poller that saw the same value last cycle has nothing new to look at."""
+        return self.ctx.changes
 
     @property
     def statustext_pending(self) -> int:

@@ -108,6 +108,9 @@ class HeartbeatProtocol:
         self._last_prearm_display_us: int | None = None
         self.extra_heartbeats = 0
         self.last_time_us = 0
+        # `Autopilot.changes` as of the last full look (None: an autopilot without the counter,
+        # looked at every cycle)
+        self._seen_changes: int | None = -1 if hasattr(autopilot, "changes") else None
         gcs.on("HEARTBEAT", self._on_heartbeat)
         gcs.on_each_cycle(self._on_cycle)
         gcs.on_idle(self._on_idle)
@@ -182,6 +185,18 @@ class HeartbeatProtocol:
         t = frame.time_us
         self.last_time_us = t
         ap = self.autopilot
+        seen = self._seen_changes
+        if seen is not None:
+            # Nothing queued, no mode/arming change since the last look and nothing due: the
+            # common 400 Hz case returns here.
+            if (
+                t < self._next_us
+                and t < self._next_prearm_check_us
+                and ap.changes == seen
+                and self._banner_sent
+            ):
+                return
+            self._seen_changes = ap.changes
         if not self._banner_sent:
             self.send_banner()
             # ArduPilot shows the first pre-arm reasons one display period after boot.

@@ -187,6 +187,12 @@ class HilDecoder:
         self._truth_array = value
         self._truth_raw = None
 
+    @property
+    def has_truth_array(self) -> bool:
+        """Whether a DEBUG_FLOAT_ARRAY "TRUTH" came since `truth_array` was last cleared, without
+        unpacking it (a recorder that builds /sim/truth from the HIL frames needs only this)."""
+        return self._truth_raw is not None or self._truth_array is not None
+
     def feed(self, rx: Received) -> SensorFrame | None:
         """Take one message from the sim; return a frame when it completes one (HIL_SENSOR)."""
         msg = rx.msg

@@ -153,6 +153,8 @@ class MissionProtocol:
         self.counters = MissionCounters()
         self._last_done: dict[tuple, tuple[float, int]] = {}  # (type, sender) -> (when, count)
         self._last_current: tuple | None = None
+        # `Autopilot.changes` as of the last look (None: an autopilot without the counter)
+        self._seen_changes: int | None = -1 if hasattr(autopilot, "changes") else None
         for name, handler in (
             ("MISSION_COUNT", self._on_count),
             ("MISSION_ITEM_INT", self._on_item_int),
@@ -375,6 +377,14 @@ class MissionProtocol:
         return mission_current_message(self.ap)
 
     def _on_cycle(self, frame: SensorFrame) -> None:
+        seen = self._seen_changes
+        if seen is not None:
+            changes = self.ap.changes
+            if changes == seen:  # no reached item, no progress or mode change since last cycle
+                if self.uploads:
+                    self.tick()
+                return
+            self._seen_changes = changes
         for seq in self.ap.drain_mission_reached():
             self.gcs.broadcast(_M.MAVLink_mission_item_reached_message(seq))
         progress = self.ap.mission_progress

@@ -536,6 +536,85 @@ def test_fcu_runtime_cpu_per_cycle_around_autopilot_step_in_process(tmp_path):
     assert rest_us > 0 and abs(-ap.status.nav.pos_ned_m[2] - 10.0) < 1.0
 
 
+def test_fcu_per_cycle_gcs_hooks_cpu_in_process(tmp_path):
+    """Thread CPU per 400 Hz cycle of each per-cycle GCS hook (`GcsEndpoint.on_each_cycle`:
+    the app's refresh with the recording tap, heartbeat, missions, modes, home) in the fcu's
+    whole runtime on a GUIDED hover with recording on, the sim in process (`_InProcessSim`);
+    min over 6 blocks of 2 s of sim time. The figures include the timing wrapper (two
+    `thread_time` calls, ~0.3-0.5 µs per hook)."""
+    from fcu.app import FcuConfig, build_fcu
+    from fcu.core import CopterMode
+
+    sinks = [_free_udp_port() for _ in range(2)]
+    cfg = FcuConfig(sim=("127.0.0.1", 9), outs=[s.getsockname()[:2] for s in sinks],
+                    tcp_port=None, params_path=tmp_path / "fcu.parm",
+                    record_path=tmp_path / "hooks.mcap")  # fmt: skip
+    runtime, recorder = build_fcu(cfg)
+    model = VehicleModel(load_airframe("kisilowski2020"), physics_rate_hz=1200.0)
+    sensors = SensorSuite(SensorConfig(), np.random.default_rng(0), DEFAULT_HOME)
+    sim = _InProcessSim(HilSession(SimWorld(model, sensors, step_us=2500), warn=None))
+    runtime.hil._sock = sim  # type: ignore[assignment]
+    runtime.hil._reset_receive()
+    runtime._sim_was_connected = True
+    runtime.gcs.sim_link_changed(connected=True)
+    gcs = runtime.gcs
+    spent: dict[str, float] = {}
+
+    def timed(hook):
+        name = getattr(hook, "__qualname__", repr(hook)).replace(".<locals>", "")
+        spent[name] = 0.0
+
+        def run_hook(frame):
+            t0 = time.thread_time()
+            hook(frame)
+            spent[name] += time.thread_time() - t0
+
+        return run_hook
+
+    wrapped = {id(h): timed(h) for h in gcs._cycle_hooks}
+    gcs._cycle_hooks[:] = [wrapped[id(h)] for h in gcs._cycle_hooks]
+    for entry in gcs._hooks:
+        entry[1] = wrapped.get(id(entry[1]), entry[1])
+
+    def run(cycles: int, until=lambda: False) -> None:
+        end, passes = runtime.cycles + cycles, 0
+        while runtime.cycles < end and not until():
+            runtime.run_once()
+            passes += 1
+            if passes % 10 == 0:
+                for s in sinks:
+                    try:
+                        while True:
+                            s.recv(65536, socket.MSG_DONTWAIT)
+                    except BlockingIOError:
+                        pass
+
+    ap = runtime.autopilot
+    run(400 * 60, lambda: not ap.prearm_failures() and ap.status.health.horiz_pos_ok)
+    assert (ap.set_mode(CopterMode.GUIDED), ap.arm(), ap.takeoff(10.0)) == (0, 0, 0)
+    run(400 * 6)
+    best: dict[str, float] = {}
+    for _ in range(6):
+        for name in spent:
+            spent[name] = 0.0
+        c0 = runtime.cycles
+        run(400 * 2)
+        n = runtime.cycles - c0
+        for name, s in spent.items():
+            best[name] = min(best.get(name, math.inf), s / n * 1e6)
+    print("\nper-cycle GCS hooks, recording on, GUIDED hover (µs CPU per cycle, min of 6 blocks):")
+    for name, us in best.items():
+        print(f"  {name:<40}{us:6.2f}")
+    print(f"  {'all':<40}{sum(best.values()):6.2f}")
+    sim.close()
+    for s in sinks:
+        s.close()
+    for link in runtime.gcs.links:
+        link.close()
+    recorder.close()
+    assert len(best) >= 4 and all(us > 0 for us in best.values())
+
+
 def _sim_cpu_split_s(pid: int) -> tuple[float, float]:
     """(user, system) CPU seconds of a process so far (Linux /proc; NaN elsewhere)."""
     try:

@@ -72,9 +72,9 @@ class AutoMode(FlightMode):
 
     def __init__(self, ctx) -> None:
         super().__init__(ctx)
-        self.items: tuple[MissionItem, ...] = ()
-        self.current_seq = 0  # wire seq of the active navigation command (0 = none yet)
-        self.state = MissionState.NO_MISSION
+        self._items: tuple[MissionItem, ...] = ()
+        self._current_seq = 0  # wire seq of the active navigation command (0 = none yet)
+        self._state = MissionState.NO_MISSION
         self._jumps: dict[int, int] = {}
         self._do_queue: list[int] = []
         self._do_started: int | None = None
@@ -91,6 +91,39 @@ class AutoMode(FlightMode):
         self._speed_up: float | None = None
         self._speed_dn: float | None = None
         self.active = False
+
+    # --- mission progress (MISSION_CURRENT): each change bumps `ctx.changes` ---------------------
+    @property
+    def items(self) -> tuple[MissionItem, ...]:
+        """The stored mission commands (seq 1..N)."""
+        return self._items
+
+    @items.setter
+    def items(self, value: tuple[MissionItem, ...]) -> None:
+        self._items = value
+        self.ctx.changes += 1
+
+    @property
+    def current_seq(self) -> int:
+        """Wire seq of the active navigation command (0 = none yet)."""
+        return self._current_seq
+
+    @current_seq.setter
+    def current_seq(self, value: int) -> None:
+        if value != self._current_seq:
+            self._current_seq = value
+            self.ctx.changes += 1
+
+    @property
+    def state(self) -> MissionState:
+        """The MISSION_STATE of the plan."""
+        return self._state
+
+    @state.setter
+    def state(self, value: MissionState) -> None:
+        if value is not self._state:
+            self._state = value
+            self.ctx.changes += 1
 
     # --- plan management (callable in any mode) ------------------------------------------------
     def load(self, items: tuple[MissionItem, ...]) -> None:

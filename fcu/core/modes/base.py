@@ -91,6 +91,10 @@ class ModeContext:
     #: Requests from modes to the Autopilot, drained after each run: ("text", severity, text),
     #: ("reached", seq), ("home", lat, lon, alt) / ("home_here",).
     events: list[tuple] = field(default_factory=list)
+    #: Bumped whenever the arming state, the mode, the STATUSTEXT queue, the reached-item queue
+    #: or the mission progress changes (`Autopilot.changes`): per-cycle GCS pollers return at
+    #: once while it stays the same.
+    changes: int = 0
 
     def emit(self, *event) -> None:
         """Queue an event for the Autopilot (see `events`)."""

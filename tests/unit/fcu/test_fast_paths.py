@@ -218,3 +218,34 @@ def test_plain_internals_serialise_to_the_same_json_as_the_records(frames, flyin
         if dataclasses.is_dataclass(value):
             assert type(plain[key]) is dict
     assert plain["rate"]["roll"]["output"] == records["rate"].roll.output  # type: ignore[attr-defined]
+
+
+def test_autopilot_changes_counts_mode_arming_text_and_mission_progress_changes():
+    from fcu.core import CopterMode
+    from fcu.core.modes.auto import MissionState
+
+    ap = Autopilot(ParameterStore())
+    c0 = ap.changes
+    assert ap.set_mode(CopterMode.ALT_HOLD) == 0
+    c1 = ap.changes
+    assert c1 > c0
+    ap.arm(force=True)
+    assert ap.armed and ap.changes > c1
+    c2 = ap.changes
+    ap._do_disarm("test")
+    assert not ap.armed and ap.changes > c2
+    c3 = ap.changes
+    ap._text(4, "hello")
+    assert ap.changes == c3 + 1 and ap.statustext_pending
+    auto = ap._auto()
+    c4 = ap.changes
+    auto.current_seq = auto.current_seq  # the same value: no change
+    auto.state = auto.state
+    assert ap.changes == c4
+    auto.items = tuple(auto.items)  # a stored plan bumps it (load() stores one)
+    c5 = ap.changes
+    assert c5 > c4
+    auto.current_seq = 3  # as a mission advances
+    assert ap.changes == c5 + 1 and ap.mission_progress[0] == 3
+    auto.state = MissionState.ACTIVE
+    assert ap.changes == c5 + 2 and ap.mission_progress[2] is MissionState.ACTIVE

@@ -57,3 +57,25 @@ def test_non_finite_imu_is_rejected_not_passed_to_the_core():
     )
     assert dec.feed(_rx(bad)) is None
     assert dec.counters.rejected == 1
+
+
+def test_has_truth_array_tells_a_truth_array_came_without_unpacking_it_and_clears_with_it():
+    dec = HilDecoder()
+    assert dec.has_truth_array is False
+    msg = mavlink2.MAVLink_debug_float_array_message(
+        123_456, b"TRUTH", 0, [float(i) for i in range(58)]
+    )
+    raw = msg.pack(mavlink2.MAVLink(None, srcSystem=1, srcComponent=51))
+    assert dec.feed_payload(msg.id, raw[10:-2]) is None
+    assert dec.has_truth_array is True
+    assert dec._truth_raw is not None  # not unpacked by the question
+    t, data = dec.truth_array
+    assert (t, data[:3], data[57]) == (123_456, [0.0, 1.0, 2.0], 57.0)
+    dec.truth_array = None
+    assert dec.has_truth_array is False
+    other = mavlink2.MAVLink_debug_float_array_message(1, b"OTHER", 0, [1.0] * 58)
+    raw = other.pack(mavlink2.MAVLink(None, srcSystem=1, srcComponent=51))
+    dec.feed_payload(other.id, raw[10:-2])
+    assert dec.has_truth_array is False and dec.counters.other == 1
+    dec.feed(_rx(msg))  # the pymavlink path sets it as well
+    assert dec.has_truth_array is True

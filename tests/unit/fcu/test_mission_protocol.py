@@ -186,3 +186,25 @@ def test_legacy_mission_item_upload_is_accepted(bench):
     assert ack.type == _M.MAV_MISSION_ACCEPTED
     (stored,) = bench.ap.plan(MissionType.MISSION).items
     assert stored.x == pytest.approx(LAT, abs=1e-5) and stored.z == 5.0
+
+
+def test_mission_current_and_reached_still_go_out_when_the_cycle_hook_skips_unchanged_cycles(bench):
+    from fcu.core.sensors import SensorFrame, make_imu_sample
+
+    assert [a.type for a in upload(bench, 3)] == [0]
+    frame = SensorFrame(2500, make_imu_sample(2500, (0.0, 0.0, -9.8), (0.0, 0.0, 0.0)))
+    bench.gcs.on_cycle(frame)
+    bench.take()
+    changes = bench.ap.changes
+    for _ in range(5):  # nothing changed: no MISSION_CURRENT, the counter stays
+        bench.gcs.on_cycle(frame)
+    assert bench.take("MISSION_CURRENT") == [] and bench.ap.changes == changes
+    assert bench.ap.set_mission_current(2) == 0
+    assert bench.ap.changes > changes
+    bench.gcs.on_cycle(frame)
+    bench.gcs.on_cycle(frame)
+    assert [m.seq for m in bench.take("MISSION_CURRENT")] == [2]
+    bench.ap._reached.append(1)  # as the core queues a reached item after a step
+    bench.ap.ctx.changes += 1
+    bench.gcs.on_cycle(frame)
+    assert [m.seq for m in bench.take("MISSION_ITEM_REACHED")] == [1]

@@ -156,6 +156,17 @@ def _plain_pid(w: list, k: int) -> dict[str, object]:
             "limited": w[k + 8] != 0.0}  # fmt: skip
 
 
+def _mixer_internals(v: list) -> dict[str, object]:
+    """The mixer's internals (thrusts and saturation flags) from the output stage's numbers."""
+    return {
+        "thrust_norm": (v[37], v[38], v[39], v[40]),
+        "limit_roll_pitch": v[41] != 0.0,
+        "limit_yaw": v[42] != 0.0,
+        "limit_throttle_lower": v[43] != 0.0,
+        "limit_throttle_upper": v[44] != 0.0,
+    }
+
+
 def _plain_record(record: object) -> dict[str, object]:
     """A flat dataclass record as a dict of its fields (the rarely used slow path)."""
     return {name: getattr(record, name) for name in record.__dataclass_fields__}  # type: ignore[attr-defined]
@@ -1181,13 +1192,7 @@ class Autopilot:
             "attitude": att,
             "altitude": alt_status,
             "position": pos_status,
-            "mixer": {
-                "thrust_norm": (v[37], v[38], v[39], v[40]),
-                "limit_roll_pitch": v[41] != 0.0,
-                "limit_yaw": v[42] != 0.0,
-                "limit_throttle_lower": v[43] != 0.0,
-                "limit_throttle_upper": v[44] != 0.0,
-            },
+            "mixer": _mixer_internals(v),
             "motor_cmd_norm": self._outputs.motor_cmd_norm,
             "spool_state": _SPOOL_NAMES[int(v[45])],
             "throttle_hover": alt.throttle_hover,
@@ -1265,13 +1270,7 @@ class Autopilot:
                 "vel_n": vn_pid,
                 "vel_e": ve_pid,
             },
-            "mixer": {
-                "thrust_norm": (v[37], v[38], v[39], v[40]),
-                "limit_roll_pitch": v[41] != 0.0,
-                "limit_yaw": v[42] != 0.0,
-                "limit_throttle_lower": v[43] != 0.0,
-                "limit_throttle_upper": v[44] != 0.0,
-            },
+            "mixer": _mixer_internals(v),
             "motor_cmd_norm": self._outputs.motor_cmd_norm,
             "spool_state": _SPOOL_NAMES[int(v[45])],
             "throttle_hover": alt.throttle_hover,

@@ -280,20 +280,11 @@ class HilClientLink(TcpClientLink):
                 time_us, actuator_controls(motors), mode, HIL_LOCKSTEP_FLAG, seq
             )
         enc.seq = (seq + 1) & 0xFF
-        try:
-            sock.sendall(raw)
-        except OSError as exc:
-            if exc.errno not in (errno.EPIPE, errno.ECONNRESET):
-                self.counters.tx_errors += 1
-            self.disconnect()
-            return
-        self.lean_frames += 1
-        self.counters.tx_frames += 1
-        if self.tap is not None:
-            self.tap(self.name, "tx", self._peer_text, bytes(raw))
+        self.send_raw(raw)
 
-    def send_raw(self, raw: bytes) -> None:
-        """Send one already packed frame (counted and tapped like `send`)."""
+    def send_raw(self, raw: bytes | memoryview) -> None:
+        """Send one already packed frame (counted and tapped like `send`); the tap gets bytes
+        (a copy of a view into a reused buffer, the bytes object itself otherwise)."""
         sock = self._sock
         if sock is None:
             return
@@ -307,4 +298,4 @@ class HilClientLink(TcpClientLink):
         self.lean_frames += 1
         self.counters.tx_frames += 1  # `_sent`, with the peer text made once
         if self.tap is not None:
-            self.tap(self.name, "tx", self._peer_text, raw)
+            self.tap(self.name, "tx", self._peer_text, bytes(raw))

@@ -311,6 +311,56 @@ def _solve_thrust(t0, v_h0, v_c, v_inplane, inv_tip, inv_two_rho_a, theta, inv_m
     return thrust, v_i, 0.0
 
 
+DESCENT_RUNNING = 0
+DESCENT_DONE = 1
+DESCENT_LEFT = 2  # the iterate left the region (mu > MU_GLAUERT_LO)
+
+
+@njit(cache=True)
+def descent_vh_step(
+    u, inv_u, lo, hi_u, t0, v_c, v_inplane, inv_tip, theta, inv_margin0, c_a, accept
+):
+    """One Newton step of `_solve_descent_vh` (and of the rotor lanes' descent solve, which is
+    why it is a function of its own: both run exactly this arithmetic) from the iterate
+    u = V_h (1 / u = inv_u) in the bracket [lo, hi_u]: (status, u, inv_u, lo, hi_u, thrust,
+    v_i), status one of DESCENT_RUNNING (u, inv_u: the next iterate), DESCENT_DONE (u = V_h of
+    the solution, thrust and v_i its loads) or DESCENT_LEFT (`_solve_thrust_general` must
+    decide)."""
+    mu = v_inplane * inv_u
+    if mu > MU_GLAUERT_LO:
+        return DESCENT_LEFT, u, inv_u, lo, hi_u, 0.0, 0.0
+    k_slope = t0 * inv_margin0 * inv_tip
+    x = v_c * inv_u
+    r = axial_induced_ratio(x)
+    if mu == 0.0:
+        g = 1.0
+        extra = 0.0
+    else:
+        m2 = mu * mu
+        s = math.sqrt(m2 * m2 + 4.0)
+        g = math.sqrt(0.5 * (s - m2))
+        extra = r * m2 * g / s
+    v_i = u * (r * g)
+    dvi_du = g * (r - x * axial_induced_slope(x)) + extra
+    f = c_a * u * u - t0 * (theta - (v_c + v_i) * inv_tip) * inv_margin0
+    if f > 0.0:
+        hi_u = u
+    else:
+        lo = u
+    slope = 2.0 * c_a * u + k_slope * dvi_du
+    den = u * slope - f  # u_new = u - f / slope = den / slope, 1 / u_new = slope / den
+    if slope > 0.0 and den > 0.0:
+        u_new = den / slope
+        inv_new = slope / den
+        step = u_new - u
+        if abs(step) <= accept:
+            return DESCENT_DONE, u_new, inv_new, lo, hi_u, c_a * u_new * u_new, v_i + dvi_du * step
+        if lo < u_new < hi_u:
+            return DESCENT_RUNNING, u_new, inv_new, lo, hi_u, 0.0, 0.0
+    u = 0.5 * (lo + hi_u)
+    return DESCENT_RUNNING, u, 1.0 / u, lo, hi_u, 0.0, 0.0
+
+
 @njit(cache=True, inline="always")
 def _solve_descent_vh(t0, v_h0, v_c, v_inplane, inv_tip, inv_two_rho_a, theta, inv_margin0, hi):
     """Descent (V_c < 0) below the Glauert blend: safeguarded Newton on u = V_h (eq. 15).
@@ -328,7 +378,6 @@ def _solve_descent_vh(t0, v_h0, v_c, v_inplane, inv_tip, inv_two_rho_a, theta, i
     the caller then solves with `_solve_thrust_general`.
     """
     c_a = 1.0 / inv_two_rho_a  # 2 rho A
-    k_slope = t0 * inv_margin0 * inv_tip
     lo = 1e-3 * v_h0
     hi_u = math.sqrt(hi * inv_two_rho_a)
     u = v_h0
@@ -337,40 +386,13 @@ def _solve_descent_vh(t0, v_h0, v_c, v_inplane, inv_tip, inv_two_rho_a, theta, i
     inv_u = 1.0 / u
     accept = 0.5 * NEWTON_ACCEPT * v_h0
     for _ in range(THRUST_STEPS):
-        mu = v_inplane * inv_u
-        if mu > MU_GLAUERT_LO:
+        status, u, inv_u, lo, hi_u, thrust, v_i = descent_vh_step(
+            u, inv_u, lo, hi_u, t0, v_c, v_inplane, inv_tip, theta, inv_margin0, c_a, accept
+        )
+        if status == DESCENT_DONE:
+            return thrust, v_i, u
+        if status == DESCENT_LEFT:
             break
-        x = v_c * inv_u
-        r = axial_induced_ratio(x)
-        if mu == 0.0:
-            g = 1.0
-            extra = 0.0
-        else:
-            m2 = mu * mu
-            s = math.sqrt(m2 * m2 + 4.0)
-            g = math.sqrt(0.5 * (s - m2))
-            extra = r * m2 * g / s
-        v_i = u * (r * g)
-        dvi_du = g * (r - x * axial_induced_slope(x)) + extra
-        f = c_a * u * u - t0 * (theta - (v_c + v_i) * inv_tip) * inv_margin0
-        if f > 0.0:
-            hi_u = u
-        else:
-            lo = u
-        slope = 2.0 * c_a * u + k_slope * dvi_du
-        den = u * slope - f  # u_new = u - f / slope = den / slope, 1 / u_new = slope / den
-        if slope > 0.0 and den > 0.0:
-            u_new = den / slope
-            inv_new = slope / den
-            step = u_new - u
-            if abs(step) <= accept:
-                return c_a * u_new * u_new, v_i + dvi_du * step, u_new
-            if lo < u_new < hi_u:
-                u = u_new
-                inv_u = inv_new
-                continue
-        u = 0.5 * (lo + hi_u)
-        inv_u = 1.0 / u
     return -1.0, 0.0, 0.0
 
 

@@ -23,14 +23,14 @@ from numba import njit
 
 from sim.physics import layout as L
 from sim.physics.rotor_aero import (
-    MU_GLAUERT_LO,
+    DESCENT_DONE,
+    DESCENT_LEFT,
     NEWTON_ACCEPT,
     NEWTON_STEPS,
     OMEGA_EPS_RAD_S,
     THRUST_STEPS,
     _solve_thrust_general,
-    axial_induced_ratio,
-    axial_induced_slope,
+    descent_vh_step,
     ground_effect_gain,
     vrs_severity,
 )
@@ -137,7 +137,7 @@ def rotor_loads4(y, rc, p, vrs_on: bool, ge_on: bool) -> None:
             elif mode == LANE_DESCENT:
                 t0 = y[L.Y_L_T0 + i]
                 inv_tip = y[L.Y_L_INV_W + i] * inv_r
-                status, u, inv_u, lo, hi_u, thrust, v_i = _descent_step(
+                status, u, inv_u, lo, hi_u, thrust, v_i = descent_vh_step(
                     y[L.Y_L_IT + i],
                     y[L.Y_L_INV + i],
                     y[L.Y_L_LO + i],
@@ -155,13 +155,13 @@ def rotor_loads4(y, rc, p, vrs_on: bool, ge_on: bool) -> None:
                 y[L.Y_L_INV + i] = inv_u
                 y[L.Y_L_LO + i] = lo
                 y[L.Y_L_HI + i] = hi_u
-                if status == _DESCENT_DONE:
+                if status == DESCENT_DONE:
                     y[L.Y_L_MODE + i] = LANE_DONE
                     y[L.Y_THRUST + i] = thrust
                     y[L.Y_INDUCED_V + i] = v_i
                     y[L.Y_L_VH + i] = u
                     running -= 1
-                elif status == _DESCENT_LEFT:
+                elif status == DESCENT_LEFT:
                     y[L.Y_L_MODE + i] = LANE_GENERAL
                     running -= 1
     # ---- finish each lane: the scalar path after its iteration ------------------------
@@ -255,49 +255,3 @@ def _climb_finish(y, i: int, theta: float, inv_margin0: float, inv_r: float) -> 
     inv_tip = y[L.Y_L_INV_W + i] * inv_r
     y[L.Y_THRUST + i] = y[L.Y_L_T0 + i] * (theta - (y[L.Y_L_VC + i] + v) * inv_tip) * inv_margin0
     y[L.Y_INDUCED_V + i] = v
-
-
-_DESCENT_RUNNING = 0
-_DESCENT_DONE = 1
-_DESCENT_LEFT = 2  # the iterate left the region (mu > MU_GLAUERT_LO)
-
-
-@njit(cache=True)
-def _descent_step(u, inv_u, lo, hi_u, t0, v_c, v_inplane, inv_tip, theta, inv_margin0, c_a, accept):
-    """One step of `rotor_aero._solve_descent_vh` from the iterate u = V_h (1 / u = inv_u) in
-    the bracket [lo, hi_u]: (status, u, inv_u, lo, hi_u, thrust, v_i), status one of
-    _DESCENT_RUNNING (u, inv_u: the next iterate), _DESCENT_DONE (u = V_h of the solution,
-    thrust and v_i its loads) or _DESCENT_LEFT (`_solve_thrust_general` must decide)."""
-    mu = v_inplane * inv_u
-    if mu > MU_GLAUERT_LO:
-        return _DESCENT_LEFT, u, inv_u, lo, hi_u, 0.0, 0.0
-    k_slope = t0 * inv_margin0 * inv_tip
-    x = v_c * inv_u
-    r = axial_induced_ratio(x)
-    if mu == 0.0:
-        g = 1.0
-        extra = 0.0
-    else:
-        m2 = mu * mu
-        s = math.sqrt(m2 * m2 + 4.0)
-        g = math.sqrt(0.5 * (s - m2))
-        extra = r * m2 * g / s
-    v_i = u * (r * g)
-    dvi_du = g * (r - x * axial_induced_slope(x)) + extra
-    f = c_a * u * u - t0 * (theta - (v_c + v_i) * inv_tip) * inv_margin0
-    if f > 0.0:
-        hi_u = u
-    else:
-        lo = u
-    slope = 2.0 * c_a * u + k_slope * dvi_du
-    den = u * slope - f  # u_new = u - f / slope = den / slope, 1 / u_new = slope / den
-    if slope > 0.0 and den > 0.0:
-        u_new = den / slope
-        inv_new = slope / den
-        step = u_new - u
-        if abs(step) <= accept:
-            return _DESCENT_DONE, u_new, inv_new, lo, hi_u, c_a * u_new * u_new, v_i + dvi_du * step
-        if lo < u_new < hi_u:
-            return _DESCENT_RUNNING, u_new, inv_new, lo, hi_u, 0.0, 0.0
-    u = 0.5 * (lo + hi_u)
-    return _DESCENT_RUNNING, u, 1.0 / u, lo, hi_u, 0.0, 0.0

@@ -180,7 +180,14 @@ class Vehicle:
             self.recv(2.0)
 
     # -- commands ----------------------------------------------------------------------------
-    def command(self, command: int, *params: float, timeout_sim_s: float = 5.0) -> int:
+    def command(self, command: int, *params: float, timeout_sim_s: float = 60.0) -> int:
+        """COMMAND_LONG, then its COMMAND_ACK's result.
+
+        The timeout is in this client's view of sim time, which at --speed max can lag the
+        stack by many sim seconds (the TCP server keeps a backlog rather than dropping frames,
+        and this process shares 2 cores with the lockstep pair and the recorder): the ACK comes
+        after that backlog. A fresh-clone CI run once read 5 s of it before the ACK to an RTL.
+        """
         p = [*params, *([0.0] * (7 - len(params)))]
         self.conn.mav.command_long_send(self.target_system, self.target_component, command, 0, *p)
         ack = self.wait_message(

@@ -84,7 +84,10 @@ def connect(stack: Stack, source_system: int) -> BeatingVehicle:
 
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory):
-    s = Stack(tmp_path_factory.mktemp("failsafes")).start()
+    # Paced, not --speed max: this GCS beats on its own view of sim time, and at max speed
+    # that view can lag the stack by seconds (CI saw a GCS failsafe 1.75 s into a 2 s timeout).
+    # At 4x the client keeps up, so a heartbeat gap the fcu sees is one the test made.
+    s = Stack(tmp_path_factory.mktemp("failsafes"), speed="4").start()
     yield s
     s.stop()
 

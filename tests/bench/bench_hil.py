@@ -460,6 +460,19 @@ class _InProcessSim:
         self._readable.close()
 
 
+def _attach_in_process_sim(runtime) -> _InProcessSim:
+    """Put a kisilowski2020 sim (1200 Hz physics, 400 Hz HIL) behind `runtime`'s HIL link in
+    this process, connected as a real sim would be; returns it."""
+    model = VehicleModel(load_airframe("kisilowski2020"), physics_rate_hz=1200.0)
+    sensors = SensorSuite(SensorConfig(), np.random.default_rng(0), DEFAULT_HOME)
+    sim = _InProcessSim(HilSession(SimWorld(model, sensors, step_us=2500), warn=None))
+    runtime.hil._sock = sim  # type: ignore[assignment]
+    runtime.hil._reset_receive()
+    runtime._sim_was_connected = True
+    runtime.gcs.sim_link_changed(connected=True)
+    return sim
+
+
 def test_fcu_runtime_cpu_per_cycle_around_autopilot_step_in_process(tmp_path):
     """The fcu's whole runtime (`build_fcu`: every protocol, two UDP GCS links streaming their
     default telemetry) on a GUIDED hover, the sim in process behind `_InProcessSim`: thread CPU
@@ -474,14 +487,7 @@ def test_fcu_runtime_cpu_per_cycle_around_autopilot_step_in_process(tmp_path):
     cfg = FcuConfig(sim=("127.0.0.1", 9), outs=[s.getsockname()[:2] for s in sinks],
                     tcp_port=None, params_path=tmp_path / "fcu.parm")  # fmt: skip
     runtime, _ = build_fcu(cfg)
-    airframe = load_airframe("kisilowski2020")
-    model = VehicleModel(airframe, physics_rate_hz=1200.0)
-    sensors = SensorSuite(SensorConfig(), np.random.default_rng(0), DEFAULT_HOME)
-    sim = _InProcessSim(HilSession(SimWorld(model, sensors, step_us=2500), warn=None))
-    runtime.hil._sock = sim  # type: ignore[assignment]
-    runtime.hil._reset_receive()
-    runtime._sim_was_connected = True
-    runtime.gcs.sim_link_changed(connected=True)
+    sim = _attach_in_process_sim(runtime)
     step_s = [0.0]
     core_step = runtime.autopilot.step
 
@@ -550,13 +556,7 @@ def test_fcu_per_cycle_gcs_hooks_cpu_in_process(tmp_path):
                     tcp_port=None, params_path=tmp_path / "fcu.parm",
                     record_path=tmp_path / "hooks.mcap")  # fmt: skip
     runtime, recorder = build_fcu(cfg)
-    model = VehicleModel(load_airframe("kisilowski2020"), physics_rate_hz=1200.0)
-    sensors = SensorSuite(SensorConfig(), np.random.default_rng(0), DEFAULT_HOME)
-    sim = _InProcessSim(HilSession(SimWorld(model, sensors, step_us=2500), warn=None))
-    runtime.hil._sock = sim  # type: ignore[assignment]
-    runtime.hil._reset_receive()
-    runtime._sim_was_connected = True
-    runtime.gcs.sim_link_changed(connected=True)
+    sim = _attach_in_process_sim(runtime)
     gcs = runtime.gcs
     spent: dict[str, float] = {}
 

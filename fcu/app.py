@@ -33,6 +33,7 @@ from fcu.link.modes_protocol import ModesProtocol  # GCS link issue (D3)
 from fcu.link.motor_test import MotorTest  # GCS link issue (D3)
 from fcu.link.offboard import OffboardProtocol  # missions issue (C2)
 from fcu.link.params import ParamProtocol
+from fcu.link.plan_storage import PlanStorage, plans_file_for, restore_plans
 from fcu.link.preflight_commands import PreflightCommands  # GCS link issue (D3)
 from fcu.link.signing import SigningKeyFile, SigningProtocol, key_file_for  # signing (9)
 from fcu.link.streams import StreamsProtocol
@@ -327,7 +328,11 @@ def build_fcu(cfg: FcuConfig, *, on_ready=None) -> tuple[FcuRuntime, object]:
         params_protocol = ParamProtocol(gcs, params, sim_forward=hil.send)
         FtpServer(gcs)
         # --- missions issue (C2): mission/fence/rally protocol, mission commands, offboard, sticks
-        missions = MissionProtocol(gcs, autopilot)
+        plan_storage = PlanStorage(plans_file_for(cfg.params_path))
+        for err in restore_plans(autopilot, plan_storage):
+            print(f"fcu: {err}", file=sys.stderr, flush=True)
+        missions = MissionProtocol(gcs, autopilot, storage=plan_storage,
+                                   send_text=heartbeat.send_text)  # fmt: skip
         MissionCommands(gcs, commands, autopilot)
         offboard = OffboardProtocol(gcs, autopilot)
         manual = ManualControlProtocol(gcs, autopilot)

@@ -161,19 +161,10 @@ class ParameterStore:
             text = json.dumps(dict(self.items()), indent=1) + "\n"
         else:
             text = "".join(f"{n},{_format_value(v)}\n" for n, v in self.items())
-        target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = target.with_name(f".{target.name}.tmp{os.getpid()}")
         try:
-            with open(tmp, "w", encoding="utf-8") as fh:
-                fh.write(text)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, target)
+            write_atomically(target, text)
         except OSError as exc:  # full disk, read-only folder: the old file stays as it was
-            with contextlib.suppress(OSError):
-                tmp.unlink()
             raise ParamSaveError(f"cannot save parameters to {target}: {exc}") from None
-        fsync_dir(target.parent)
         _remove_stale_tmp(target)
 
     def load(self, path: str | os.PathLike[str]) -> list[str]:
@@ -188,6 +179,30 @@ class ParameterStore:
             return self.load_errors
         self.load_errors = self.set_many(entries, save=False)
         return self.load_errors
+
+
+def write_atomically(target: Path, text: str, *, mode: int = 0o644) -> None:
+    """Replace `target` with `text` (UTF-8) so a crash leaves the old file or the new, never half.
+
+    A temporary `.NAME.tmpPID` beside it (created with `mode`, set again in case a stale one had
+    other bits), fsync, os.replace, fsync of the folder. OSError on failure; the temporary file
+    is removed and the old file stays as it was.
+    """
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(f".{target.name}.tmp{os.getpid()}")
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, mode)
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            os.fchmod(fh.fileno(), mode)
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except OSError:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    fsync_dir(target.parent)
 
 
 def fsync_dir(folder: Path) -> None:

@@ -40,6 +40,7 @@ from fcu.core.mission import (
 from fcu.core.sensors import SensorFrame
 from fcu.link.gcs import GcsEndpoint, Request
 from fcu.link.mission_telemetry import mission_current_message
+from fcu.link.plan_storage import PlanStorage
 
 _M = mavlink2
 RETRY_S = 1.0  # longest wait before asking again
@@ -145,10 +146,16 @@ class MissionProtocol:
     """Serves MISSION_* for the three plan types against the core's plan store."""
 
     def __init__(self, gcs: GcsEndpoint, autopilot, *,
-                 clock: Callable[[], float] = time.monotonic) -> None:  # fmt: skip
+                 clock: Callable[[], float] = time.monotonic,
+                 storage: PlanStorage | None = None,
+                 send_text: Callable[[int, str], None] | None = None) -> None:  # fmt: skip
         self.gcs = gcs
         self.ap = autopilot
         self.clock = clock
+        self.storage = storage  # where accepted plans are kept across reboots (None: nowhere)
+        self._send_text = send_text
+        self.save_errors = 0
+        self.last_save_error = ""
         self.uploads: dict[MissionType, Upload] = {}
         self.counters = MissionCounters()
         self._last_done: dict[tuple, tuple[float, int]] = {}  # (type, sender) -> (when, count)
@@ -195,6 +202,23 @@ class MissionProtocol:
         up.last_request_s = self.clock()
         up.requests_sent += 1
 
+    def _replace(self, mt: MissionType, items) -> int:
+        """Hand a whole plan to the core; once accepted, keep every plan in storage.
+
+        A failed save (full disk, read-only folder) does not undo the upload: the plan flies,
+        it only will not survive a reboot, and the GCS is told so in a STATUSTEXT warning.
+        """
+        result = self.ap.replace_plan(mt, items)
+        if result == MissionResult.ACCEPTED and self.storage is not None:
+            try:
+                self.storage.save(self.ap.plan)
+            except OSError as exc:
+                self.save_errors += 1
+                self.last_save_error = f"plans not saved to {self.storage.path}: {exc}"
+                if self._send_text is not None:
+                    self._send_text(_M.MAV_SEVERITY_WARNING, "Plans not saved: storage failed")
+        return result
+
     # -- upload ----------------------------------------------------------------------------------
     def _on_count(self, req: Request) -> None:
         m = req.msg
@@ -217,7 +241,7 @@ class MissionProtocol:
         now = self.clock()
         if count == 0:
             self.uploads.pop(mt, None)
-            result = self.ap.replace_plan(mt, ())
+            result = self._replace(mt, ())
             self._finish(req, mt, result, 0)
             return
         up = Upload(mt, req, count, last_rx_s=now)
@@ -274,7 +298,7 @@ class MissionProtocol:
         up.last_rx_s = now
         if up.next_seq >= up.count:
             del self.uploads[mt]
-            result = self.ap.replace_plan(mt, up.items)
+            result = self._replace(mt, up.items)
             self._finish(req, mt, result, up.count)
             return
         self._send_request(up)
@@ -366,7 +390,7 @@ class MissionProtocol:
             self._ack(req, mt, MissionResult.DENIED)
             return
         self.uploads.pop(mt, None)
-        self._ack(req, mt, self.ap.replace_plan(mt, ()))
+        self._ack(req, mt, self._replace(mt, ()))
 
     def _on_set_current(self, req: Request) -> None:
         seq = int(req.msg.seq)

@@ -47,7 +47,7 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from fcu.core.params import fsync_dir
+from fcu.core.params import fsync_dir, write_atomically
 
 if TYPE_CHECKING:
     from fcu.core.sensors import SensorFrame
@@ -238,21 +238,7 @@ class SigningKeyFile:
         if self.path is None:
             return
         text = json.dumps({"secret_key": key.secret_key.hex(), "timestamp": key.timestamp})
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self.path.with_name(f".{self.path.name}.tmp{os.getpid()}")
-        try:
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-            with os.fdopen(fd, "w", encoding="ascii") as fh:
-                os.fchmod(fh.fileno(), 0o600)  # even if a stale tmp existed with other bits
-                fh.write(text + "\n")
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, self.path)
-        except OSError:
-            with contextlib.suppress(OSError):
-                tmp.unlink()
-            raise
-        fsync_dir(self.path.parent)
+        write_atomically(self.path, text + "\n", mode=0o600)
 
     def remove(self) -> None:
         if self.path is None:

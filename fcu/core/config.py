@@ -49,6 +49,8 @@ class FcuConfig:
     wp_radius_m: float
     wp_accel_m_s2: float
     wp_accel_z_m_s2: float
+    jerk_xy_m_s3: float
+    jerk_z_m_s3: float
     loiter_speed_m_s: float
     loiter_accel_m_s2: float
     loiter_brake_accel_m_s2: float
@@ -198,6 +200,8 @@ class FcuConfig:
             wp_radius_m=g("WPNAV_RADIUS") * CM,
             wp_accel_m_s2=g("WPNAV_ACCEL") * CM,
             wp_accel_z_m_s2=g("WPNAV_ACCEL_Z") * CM,
+            jerk_xy_m_s3=g("PSC_JERK_XY"),
+            jerk_z_m_s3=g("PSC_JERK_Z"),
             loiter_speed_m_s=loiter_speed,
             loiter_accel_m_s2=g("LOIT_ACC_MAX") * CM,
             loiter_brake_accel_m_s2=g("LOIT_BRK_ACCEL") * CM,

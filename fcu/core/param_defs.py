@@ -116,6 +116,8 @@ PARAM_DEFS: tuple[ParamDef, ...] = (
     ParamDef("PSC_VELXY_D", F, 0.5, 0.0, 2.0, "", "horizontal velocity derivative gain"),
     ParamDef("PSC_VELXY_IMAX", F, 1000.0, 0.0, 4500.0, "cm/s²", "horizontal vel integrator limit"),
     ParamDef("PSC_VELXY_FLTD", F, 5.0, 0.0, 100.0, "Hz", "horizontal velocity D low-pass"),
+    ParamDef("PSC_JERK_XY", F, 5.0, 1.0, 20.0, "m/s³", "horizontal jerk limit of go-to paths"),
+    ParamDef("PSC_JERK_Z", F, 5.0, 5.0, 50.0, "m/s³", "vertical jerk limit of go-to paths"),
     # --- navigation speeds ----------------------------------------------------------------------
     ParamDef("WPNAV_SPEED", F, 1000.0, 20.0, 2000.0, "cm/s", "horizontal speed for waypoints/RTL"),
     ParamDef("WPNAV_SPEED_UP", F, 250.0, 10.0, 1000.0, "cm/s", "climb speed for waypoints"),

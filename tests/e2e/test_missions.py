@@ -454,12 +454,19 @@ def test_altitude_fence_breach_switches_to_rtl_with_statustext_and_fence_status(
     mask = 0b0000_1101_1111_1000  # position only, yaw and yaw rate ignored
     g.conn.mav.set_position_target_local_ned_send(0, 1, 1, _M.MAV_FRAME_LOCAL_OFFSET_NED, mask,
                                                   0, 0, -10, 0, 0, 0, 0, 0, 0, 0, 0)  # fmt: skip
-    g.wait(lambda m: m.get_type() == "HEARTBEAT" and m.custom_mode == 6, 20, "RTL after breach")
+    peak = [0.0]  # the highest relative altitude seen from here on (m)
+
+    def seen(m, kind: str, test=lambda m: True) -> bool:
+        if m.get_type() == "GLOBAL_POSITION_INT":
+            peak[0] = max(peak[0], m.relative_alt / 1000.0)
+        return m.get_type() == kind and test(m)
+
+    g.wait(lambda m: seen(m, "HEARTBEAT", lambda m: m.custom_mode == 6), 20, "RTL after breach")
     assert any("Fence breached" in t for t in g.texts), g.texts
-    fs = g.wait(lambda m: m.get_type() == "FENCE_STATUS", 5, "fence status")
+    fs = g.wait(lambda m: seen(m, "FENCE_STATUS"), 5, "fence status")
     assert fs.breach_count == 1 and fs.breach_type == _M.FENCE_BREACH_MAXALT
-    peak = g.last["GLOBAL_POSITION_INT"].relative_alt / 1000.0
-    assert 15.0 < peak < 18.0, peak
+    g.run_for(2.0, each=lambda m: seen(m, ""))  # the climb's end: RTL stops it above the fence
+    assert 15.0 < peak[0] < 18.0, peak[0]
     # RTL brings it back below the fence and home
     g.wait(lambda m: m.get_type() == "FENCE_STATUS" and m.breach_status == 0, 30, "breach over")
     g.close()

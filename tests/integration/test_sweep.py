@@ -111,15 +111,17 @@ def test_ray_tasks_give_the_serial_metrics_bit_for_bit(gust_spec, serial, ray_se
 
 
 def test_hopeless_roll_rate_damping_crashes():
-    """D = 0.5 turns sensor noise into bang-bang motor commands. The mixer keeps the average
-    thrust fraction, but rotors that cannot follow lose thrust (T ~ omega^2): it falls."""
-    spec = parse_spec(GUST.replace("[grid]\ngust_e_m_s = [0.0, 10.0]", "ATC_RAT_RLL_D = 0.5"))
+    """D = 0.5 on roll and pitch turns sensor noise into bang-bang motor commands. The mixer
+    keeps the average thrust fraction, but rotors that cannot follow lose thrust (T ~ omega^2):
+    it falls. (With D = 0.5 on roll alone it survived the jerk-limited takeoff, though badly.)"""
+    hopeless = "ATC_RAT_RLL_D = 0.5\nATC_RAT_PIT_D = 0.5"
+    spec = parse_spec(GUST.replace("[grid]\ngust_e_m_s = [0.0, 10.0]", hopeless))
     r = run_flight(spec.runs()[0])
     print(r.metrics)
     assert r.metrics["crash"] is True
     assert "tilt" in r.metrics["crash_reason"] or "impact" in r.metrics["crash_reason"]
     assert r.metrics["max_tilt_deg"] > 60.0 or r.metrics["max_speed_m_s"] > 5.0
-    assert r.metrics["flight_time_s"] < 7.5  # the run stops at the crash
+    assert r.metrics["flight_time_s"] < 7.9  # the run stops at the crash, before the 8 s end
 
 
 def test_step_script_records_series_and_ends_at_the_target():

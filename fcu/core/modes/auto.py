@@ -370,6 +370,7 @@ class AutoMode(FlightMode):
         self._track = LineTrack(
             start, dest, speed_xy=sxy, speed_up=sup, speed_dn=sdn,
             accel_m_s2=cfg.wp_accel_z_m_s2 if vertical else cfg.wp_accel_m_s2,
+            jerk_m_s3=cfg.jerk_z_m_s3 if vertical else cfg.jerk_xy_m_s3,
         )  # fmt: skip
         self._track.paused = self.state is MissionState.PAUSED
         self._dest = dest

@@ -112,7 +112,7 @@ class GuidedMode(FlightMode):
         cfg = ctx.cfg
         self._track = LineTrack(
             start, dest, speed_xy=self.speed_xy_m_s, speed_up=self.speed_up_m_s,
-            speed_dn=self.speed_dn_m_s, accel_m_s2=cfg.wp_accel_z_m_s2,
+            speed_dn=self.speed_dn_m_s, accel_m_s2=cfg.wp_accel_z_m_s2, jerk_m_s3=cfg.jerk_z_m_s3,
         )  # fmt: skip
         self._target_pos = dest
         ctx.pos_ctl.reset((start[0], start[1]))
@@ -151,7 +151,8 @@ class GuidedMode(FlightMode):
         cfg = ctx.cfg
         self._track = LineTrack(
             start, dest, speed_xy=self.speed_xy_m_s, speed_up=self.speed_up_m_s,
-            speed_dn=self.speed_dn_m_s, accel_m_s2=cfg.wp_accel_m_s2, v0_m_s=v0,
+            speed_dn=self.speed_dn_m_s, accel_m_s2=cfg.wp_accel_m_s2, jerk_m_s3=cfg.jerk_xy_m_s3,
+            v0_m_s=v0,
         )  # fmt: skip
         self._target_pos = dest
         self.submode = GuidedSubmode.POSITION

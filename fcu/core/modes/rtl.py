@@ -73,6 +73,7 @@ class RtlMode(FlightMode):
             start, dest, speed_xy=cfg.rtl_speed_m_s, speed_up=cfg.wp_speed_up_m_s,
             speed_dn=cfg.wp_speed_dn_m_s,
             accel_m_s2=cfg.wp_accel_z_m_s2 if vertical else cfg.wp_accel_m_s2,
+            jerk_m_s3=cfg.jerk_z_m_s3 if vertical else cfg.jerk_xy_m_s3,
         )  # fmt: skip
 
     def _fly_track(self, dt_s: float) -> Setpoints:

@@ -190,6 +190,26 @@ class HilEncoder:
         assert self._state_q_plan.parts[1] == (1, 4)  # the quaternion: wire = constructor order
         assert self._esc_plan.parts == ((1, 4), (2, 4), (3, 4), (4, 4), (5, 4), (0, 4))
 
+    @property
+    def signing(self) -> bool:
+        """True while outgoing frames are signed (then pymavlink packs every frame)."""
+        return self._mav.signing.sign_outgoing
+
+    @property
+    def seq(self) -> int:
+        """MAVLink sequence number of the next frame (0..255); frames packed elsewhere in this
+        link's name (`sim.lockstep_kernel`) advance it here."""
+        return self._mav.seq
+
+    @seq.setter
+    def seq(self, value: int) -> None:
+        self._mav.seq = value
+
+    @property
+    def ids(self) -> tuple[int, int]:
+        """(sysid, compid) the frames are sent as."""
+        return self._mav.srcSystem, self._mav.srcComponent
+
     def _lean_pack(self, cls, fields: tuple) -> bytes | None:
         """`cls(*fields).pack()` bytes via `sim.hil_codec` when lean (None: use pymavlink)."""
         mav = self._mav

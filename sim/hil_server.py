@@ -4,9 +4,12 @@ and optionally a Unix-domain stream socket as well (`sim serve --unix PATH`).
 Two layers:
 - `HilSession` — the protocol, sans-I/O: bytes in (`receive`), bytes out (`step`), and the
   lockstep rule `ready()`. Unit-testable without sockets or clocks. Its hot path packs every
-  frame of a step into one preallocated buffer (`step_frames`) and decodes the clean lockstep
-  answer without pymavlink objects (`HilDecoder.clean_actuator`); anything else goes the
-  general pymavlink way.
+  frame of a step into one preallocated buffer (`step_frames`): a step is one numba call
+  (`sim.lockstep_kernel`: physics, sensors and the frames, packed in place; a GPS step adds
+  its HIL_GPS from Python), with the general Python packing kept for the rare turns (a
+  diverged state, a refused command) and for the pymavlink reference encoder and signing; it
+  decodes the clean lockstep answer without pymavlink objects (`HilDecoder.clean_actuator`);
+  anything else goes the general pymavlink way.
 - `HilServer` — the socket edge: accepts one autopilot at a time on either socket, pumps bytes
   (per lockstep step: one sendall, one blocking recv_into a preallocated buffer), paces with an
   injected `PacedClock`, handles reconnects and signals.
@@ -53,8 +56,10 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from sim import lockstep_kernel as K
 from sim.hil_codec import frame_plan
 from sim.hil_messages import (
     LOCKSTEP_FLAG,
@@ -89,6 +94,13 @@ _STEP_BUFFER_BYTES = 2 * sum(
 )
 
 
+_lockstep_entry = K.lockstep_entry
+_lockstep_pack_entry = K.lockstep_pack_entry
+_clean_answer_entry = K.clean_answer_entry
+#: Sensor flags that need `SensorSuite.kernel_upkeep` (a noise refill, a full latency ring).
+_KERNEL_UPKEEP = 16 | 32  # sim.sensors._F_REFILL | _F_HIST_FULL
+_HIST_FULL = 32
+_SENSED = 1 | 2 | 4 | 8  # sim.sensors._F_IMU | _F_BARO | _F_MAG | _F_GPS
 _RECV_BUFFER_BYTES = 1 << 16
 _SEND_TIMEOUT = struct.pack("ll", 5, 0)  # struct timeval: SO_SNDTIMEO of a served client, 5 s
 #: SO_RCVTIMEO of a served client: the longest a lockstep step waits in recv for its answer
@@ -146,18 +158,22 @@ class HilSession:
         self._warn = warn
         self.decoder = HilDecoder(warn=warn)
         rates = rates or StreamRates()
-        # Schedules as next-due sim times (integer µs), with sim.sensors.SampleSchedule's rule.
-        self._truth_period_us = _period_us(rates.truth_hz)
-        self._battery_period_us = _period_us(rates.battery_hz)
-        self._esc_period_us = _period_us(rates.esc_hz)
-        self._truth_next_us = self._battery_next_us = self._esc_next_us = 0
-        self._extras_next_us = 0  # the earliest of the three: one compare on most steps
+        # Schedules as next-due sim times (integer µs), with sim.sensors.SampleSchedule's rule,
+        # in one int64 vector the lockstep kernel shares (sim.lockstep_kernel S_* indices);
+        # S_EXTRAS_NEXT is the earliest of the three: one compare on most steps.
+        sched = self._sched = np.zeros(K.S_N, dtype=np.int64)
+        sched[K.S_TRUTH_PERIOD] = _period_us(rates.truth_hz)
+        sched[K.S_BATT_PERIOD] = _period_us(rates.battery_hz)
+        sched[K.S_ESC_PERIOD] = _period_us(rates.esc_hz)
         self.on_speed = on_speed
         # One preallocated buffer per step: every frame is packed into it in place and the
         # server sends it with one sendall (`step_frames` returns a view of it).
         self._out = bytearray(_STEP_BUFFER_BYTES)
         self._out_view = memoryview(self._out)
-        self._sensor_start = self._sensor_end = 0
+        self._kernel_args = self._lockstep_kernel_args()
+        self._rx_buf: bytearray | None = None  # the buffer `receive_from` last read
+        self._rx_staging = np.zeros(16, dtype=np.float32)
+        self._rx_addresses = None
         self.motor_cmd_norm: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self.lockstep = False
         self.awaiting_answer = False
@@ -167,6 +183,36 @@ class HilSession:
         self.armed = False
         self.resends = 0
         self._drops_at_step = 0
+
+    def _lockstep_kernel_args(self) -> np.ndarray | None:
+        """The address vector `sim.lockstep_kernel.lockstep_step` takes for this session, or None
+        where steps take the general path (a model without the fast path, the pymavlink
+        reference encoder)."""
+        world = self.world
+        world_arrays = getattr(world, "kernel_arrays", None)  # a stand-in world may lack it
+        arrays = world_arrays() if world_arrays is not None else None
+        model_arrays = getattr(getattr(world, "model", None), "kernel_arrays", None)
+        if arrays is None or model_arrays is None or not self.encoder.lean:
+            return None
+        model_arrays = model_arrays(world.step_us * 1e-6)
+        if model_arrays is None:
+            return None
+        mem, noise, substeps, substep_s = model_arrays
+        view_buf, wst = arrays
+        wst[K.W_SUBSTEPS] = substeps
+        wst[K.W_SUBSTEP_S] = substep_s
+        sysid, compid = self.encoder.ids
+        self._sched[K.S_SYSID] = sysid
+        self._sched[K.S_COMPID] = compid
+        f, ist, hist = world.sensors.kernel_arrays()
+        # kept alive here: the kernel reads them by address
+        geo = K.geo_vector(world.sensors.frame)
+        buf = np.frombuffer(self._out, dtype=np.uint8)
+        staging = np.zeros(64, dtype=np.float32)
+        self._kernel_arrays = (
+            mem, noise, view_buf, f, ist, hist, wst, self._sched, geo, buf, staging,
+        )  # fmt: skip
+        return K.kernel_addresses(self._kernel_arrays)
 
     @property
     def counters(self):
@@ -218,17 +264,63 @@ class HilSession:
                 f"the world is held at t={world.time_us} us (SIM_STOP_AT); "
                 "set SIM_STOP_AT later or to 0 to resume"
             )
-        state, readings = world.step(self.motor_cmd_norm)
+        enc = self.encoder
+        addresses = self._kernel_args
+        if addresses is not None and world.sensors._hist is not self._kernel_arrays[5]:
+            addresses = self._kernel_args = self._lockstep_kernel_args()  # a sample elsewhere
+        if addresses is not None and enc.lean and not enc.signing:
+            c0, c1, c2, c3 = self.motor_cmd_norm
+            t_us = world.time_us + world.step_us
+            try:
+                r = _lockstep_entry(addresses, c0, c1, c2, c3, t_us, enc.seq)
+                if r == K.NEED_NOISE:  # the physics noise block ran out: as advance_fast does
+                    world.model.refill_noise()
+                    r = _lockstep_entry(addresses, c0, c1, c2, c3, t_us, enc.seq)
+            except (TypeError, ValueError):  # not 4 plain numbers: the general path checks
+                r = K.NOT_STEPPED
+            if r >= 0 or r <= K.SLOW:
+                world.steps += 1
+                if r < 0:  # a GPS step: its HIL_GPS from the reading, then the rest in the kernel
+                    flags = K.SLOW - r
+                    readings = world.sensors.readings_after(flags, *world.kernel_imu(), t_us)
+                    gps = readings.gps
+                    off = 0
+                    if gps is not None:
+                        fields = enc.hil_gps_fields(gps, t_us)
+                        off = enc.write(_GPS, fields, self._out, self._out_view, 0)
+                    # (readings_after did this sample's upkeep: the ring may have grown)
+                    r = _lockstep_pack_entry(addresses, t_us, enc.seq, off, flags & _SENSED)
+                    if flags & _HIST_FULL:
+                        self._kernel_args = self._lockstep_kernel_args()
+                flags = r & K.FLAGS_MASK
+                if flags & _KERNEL_UPKEEP:
+                    world.sensors.kernel_upkeep(flags)
+                    self._kernel_args = self._lockstep_kernel_args()  # the ring may have grown
+                enc.seq = (r >> K.SEQ_SHIFT) & 0xFF
+                self.last_sensor_us = t_us
+                self._drops_at_step = self.decoder.counters.drops
+                self.awaiting_answer = True
+                self.steps_sent += 1
+                return self._out_view[: r >> K.END_SHIFT]
+            if r == K.DIVERGED:  # stepped, not sampled: the world resets; packed here
+                world.steps += 1
+                return self._pack(*world.kernel_diverged())
+        return self._pack(*world.step(self.motor_cmd_norm))
+
+    def _pack(self, state, readings) -> memoryview:
+        """Pack a step's frames (the general path) into the step buffer; returns the view."""
         t_us = readings.time_us  # = world.time_us
         enc = self.encoder
         view = self._out_view
         off = 0
         if readings.gps_updated and readings.gps is not None:
             off = enc.write(_GPS, enc.hil_gps_fields(readings.gps, t_us), self._out, view, off)
-        if t_us >= self._extras_next_us:  # 3 of 4 steps carry only the HIL_SENSOR
+        sched = self._sched
+        if t_us >= sched[K.S_EXTRAS_NEXT]:  # 3 of 4 steps carry only the HIL_SENSOR
             off = self._write_extras(state, t_us, off)
-        self._sensor_start = off
-        off = self._sensor_end = enc.write_hil_sensor(readings, self._out, view, off)
+        sched[K.S_SENSOR_START] = off
+        off = enc.write_hil_sensor(readings, self._out, view, off)
+        sched[K.S_SENSOR_END] = off
         self.last_sensor_us = t_us
         self._drops_at_step = self.decoder.counters.drops
         self.awaiting_answer = True
@@ -242,28 +334,34 @@ class HilSession:
         enc = self.encoder
         buf = self._out
         view = self._out_view
-        truth_due = t_us >= self._truth_next_us
-        esc_due = t_us >= self._esc_next_us
+        sched = self._sched
+        truth_next, truth_period, batt_next, batt_period, esc_next, esc_period = sched[:6].tolist()
+        truth_due = t_us >= truth_next
+        esc_due = t_us >= esc_next
         g = enc.gather(state) if truth_due or esc_due else None  # one read of the state
         if truth_due:
-            self._truth_next_us = _next_due(self._truth_next_us, self._truth_period_us, t_us)
+            truth_next = _next_due(truth_next, truth_period, t_us)
             frame = world.sensors.frame
             off = enc.write_state_quaternion(state, t_us, frame, buf, view, off, g)
             off = enc.write_truth(state, t_us, buf, view, off, g)
-        if t_us >= self._battery_next_us:
-            self._battery_next_us = _next_due(self._battery_next_us, self._battery_period_us, t_us)
+        if t_us >= batt_next:
+            batt_next = _next_due(batt_next, batt_period, t_us)
             fields = enc.battery_status_fields(state, world.consumed_mah, world.consumed_j)
             off = enc.write(_BATTERY, fields, buf, view, off)
         if esc_due:
-            self._esc_next_us = _next_due(self._esc_next_us, self._esc_period_us, t_us)
+            esc_next = _next_due(esc_next, esc_period, t_us)
             off = enc.write_esc_telemetry(state, buf, view, off, g)
-        self._extras_next_us = min(self._truth_next_us, self._battery_next_us, self._esc_next_us)
+        sched[K.S_TRUTH_NEXT] = truth_next
+        sched[K.S_BATT_NEXT] = batt_next
+        sched[K.S_ESC_NEXT] = esc_next
+        sched[K.S_EXTRAS_NEXT] = min(truth_next, batt_next, esc_next)
         return off
 
     @property
     def last_sensor_frame(self) -> bytes:
         """The HIL_SENSOR frame of the latest step (b"" before the first)."""
-        return bytes(self._out[self._sensor_start : self._sensor_end])
+        start, end = self._sched[K.S_SENSOR_START : K.S_SENSOR_END + 1].tolist()
+        return bytes(self._out[start:end])
 
     def answer_may_be_lost(self) -> bool:
         """True while waiting for an answer and corrupt input may have swallowed it.
@@ -318,6 +416,30 @@ class HilSession:
             elif isinstance(event, ParamSet):
                 replies.extend(self._param_set(event))
         return b"".join(replies)
+
+    def receive_from(self, buf: bytearray, n: int) -> bytes:
+        """`receive(buf[:n])` with the lockstep answer decoded where it landed: one numba call
+        (`sim.lockstep_kernel.clean_answer`) reads the server's receive buffer `buf` in place
+        (the same values and checks as `HilDecoder.clean_actuator`); anything else goes
+        through `receive`."""
+        if buf is not self._rx_buf:
+            self._rx_addresses = K.rx_addresses(buf, self._rx_staging)
+            self._rx_buf = buf  # kept alive here: the kernel reads it by address
+        time_us, c0, c1, c2, c3, lockstep, mode = _clean_answer_entry(self._rx_addresses, n)
+        decoder = self.decoder
+        if time_us < 0 or decoder.pending_bytes:
+            return self.receive(memoryview(buf)[:n])
+        counters = decoder.counters
+        counters.frames += 1
+        counters.actuator += 1
+        self.motor_cmd_norm = (c0, c1, c2, c3)
+        self.handshake = False
+        self.armed = bool(mode & _ARMED_FLAG)
+        if lockstep:
+            self.lockstep = True
+        if self.awaiting_answer and (time_us >= self.last_sensor_us or time_us == 0):
+            self.awaiting_answer = False
+        return b""
 
     def _actuator(self, cmd: ActuatorCommand) -> None:
         self.handshake = False
@@ -423,7 +545,6 @@ class HilServer:
         if self._unix_listener is not None:
             self._listeners.append(self._unix_listener)
         self._rbuf = bytearray(_RECV_BUFFER_BYTES)  # every read lands here (recv_into)
-        self._rview = memoryview(self._rbuf)
         session.on_speed = self._speed_param
 
     def _effective_speed(self) -> float | None:
@@ -585,10 +706,10 @@ class HilServer:
         session = self.session
         world = session.world
         step_frames = session.step_frames
-        receive = session.receive
+        receive_from = session.receive_from
         sendall = conn.sendall
         recv_into = conn.recv_into
-        rbuf, rview = self._rbuf, self._rview
+        rbuf = self._rbuf
         # Unpaced stays unpaced: the speed changes only through lockstep (the loop ends when
         # it does) or a SIM_SPEEDUP PARAM_SET (its PARAM_VALUE reply ends the loop too).
         paced = clock.speed is not None
@@ -605,7 +726,7 @@ class HilServer:
                 return True
             if not n:
                 return False
-            reply = receive(rview[:n])
+            reply = receive_from(rbuf, n)
             if reply:
                 sendall(reply)
                 return True
@@ -650,7 +771,7 @@ class HilServer:
         poll = poller.poll
         recv_into = conn.recv_into
         sendall = conn.sendall
-        rbuf, rview = self._rbuf, self._rview
+        rbuf = self._rbuf
         wall = time.monotonic
         corrupt_since_s: float | None = None
         handshake_until_s = wall() + self.handshake_s
@@ -718,7 +839,7 @@ class HilServer:
                         n = recv_into(rbuf)
                         if not n:
                             return None
-                        reply = session.receive(rview[:n])
+                        reply = session.receive_from(rbuf, n)
                         if reply:
                             sendall(reply)
                     else:

@@ -330,6 +330,10 @@ class SensorSuite:
         self._baro = BaroReading(isa_pressure_pa(home.alt_amsl_m), home.alt_amsl_m, 15.0)
         self._mag = MagReading((0.0, 0.0, 0.0))
         self._gps: GpsReading | None = None
+        o = self._out
+        o[_O_PRESSURE] = self._baro.pressure_pa
+        o[_O_BARO_ALT] = self._baro.pressure_alt_m
+        o[_O_TEMP] = self._baro.temperature_c
         self._refill_normals()
 
     @property
@@ -390,6 +394,41 @@ class SensorSuite:
         if type(time_us) is not int:
             time_us = int(time_us)
         flags, accel, gyro = _sample_entry(buf, time_us, self._f, self._ist, self._hist)
+        return self.readings_after(flags, accel, gyro, time_us)
+
+    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(f, ist, hist): the sample kernel's float vector, integer state and latency ring, for
+        a caller that runs `_sample_kernel` inside its own kernel (`sim.lockstep_kernel`).
+
+        The ring is replaced when it grows (`upkeep`): fetch it again after a sample whose
+        flags had `_F_HIST_FULL`.
+        """
+        return self._f, self._ist, self._hist
+
+    def kernel_upkeep(self, flags: int) -> None:
+        """After `_sample_kernel` ran inside another kernel (which marks the IMU / baro / mag
+        readings it updated stale in the integer state, `_I_STALE`) and returned `flags` with
+        _F_REFILL or _F_HIST_FULL: draw the next noise block, grow the latency ring."""
+        self._slow_sensors(flags & (_F_REFILL | _F_HIST_FULL), 0)
+
+    def _refresh(self) -> None:
+        """Rebuild the latest-reading objects a kernel-run sample left stale (`_I_STALE`)."""
+        stale = int(self._ist[_I_STALE])
+        self._ist[_I_STALE] = 0
+        o = self._out.tolist()
+        if stale & _F_IMU:
+            imu = _new(ImuReading)
+            _set_accel(imu, (o[_O_IMU], o[_O_IMU + 1], o[_O_IMU + 2]))
+            _set_gyro(imu, (o[_O_IMU + 3], o[_O_IMU + 4], o[_O_IMU + 5]))
+            self._imu = imu
+        if stale & _F_BARO or stale & _F_MAG:
+            self._slow_sensors(stale & (_F_BARO | _F_MAG), 0)
+
+    def readings_after(self, flags: int, accel: tuple, gyro: tuple, time_us: int) -> SensorReadings:
+        """The `SensorReadings` of a `_sample_kernel` call that returned (flags, accel, gyro)
+        at `time_us`; keeps the latest readings, the noise block and the latency ring."""
+        if self._ist[_I_STALE]:
+            self._refresh()
         r = _new(SensorReadings)
         if flags & _F_IMU:
             imu = _new(ImuReading)
@@ -519,7 +558,10 @@ _I_DRIFT_STARTED = 10
 _I_NORMAL_POS = 11  # next unused entry of the normal block
 _I_HIST_HEAD = 12  # oldest row of the latency ring
 _I_HIST_COUNT = 13
-_I_N = 14
+#: _F_IMU | _F_BARO | _F_MAG of samples taken inside another kernel (`sim.lockstep_kernel`):
+#: their reading objects are rebuilt from the out vector when next needed
+_I_STALE = 14
+_I_N = 15
 # latency ring rows: time_us, pos NED (3), vel NED (3)
 _H_N = 7
 _HIST_START_ROWS = 256
@@ -529,7 +571,8 @@ _O_MAG = 3  # 3..5 field FRD, gauss
 _O_GPS_MEASURED_US = 6
 _O_GPS_POS = 7  # 7..9 reported NED position (truth lag_ms ago + error), m
 _O_GPS_VEL = 10  # 10..12 reported NED velocity, m/s
-_O_N = 13
+_O_IMU = 13  # 13..18 the latest IMU reading: accel FRD m/s^2, gyro FRD rad/s
+_O_N = 19
 # result flags
 _F_IMU, _F_BARO, _F_MAG, _F_GPS, _F_REFILL, _F_HIST_FULL = 1, 2, 4, 8, 16, 32
 _F_SLOW = _F_BARO | _F_MAG | _F_GPS | _F_REFILL | _F_HIST_FULL
@@ -580,10 +623,11 @@ def _sample_kernel(truth, time_us, f, ist, hist):
 
     `truth`: the V_* vector (layout.N_VIEW); `f`: config | float state | out | normals (the
     _F_* sections). Returns (flags, (accel x, y, z), (gyro x, y, z)); the baro / mag / GPS numbers
-    go to `out` (see the _O_* indices). Normals are taken from ist[_I_NORMAL_POS] on; the
-    _F_REFILL flag asks for a new block. The IMU triples come back as tuples (the reading's
-    own fields, boxed once by numba). The arrays are borrowed for the call (`sim.physics.borrow`:
-    no reference counting in the helper calls).
+    go to `out` (see the _O_* indices), and so does the IMU reading (the latest, for callers
+    that run this kernel inside their own: `sim.lockstep_kernel`). Normals are taken from
+    ist[_I_NORMAL_POS] on; the _F_REFILL flag asks for a new block. The IMU triples come back
+    as tuples (the reading's own fields, boxed once by numba). The arrays are borrowed for the
+    call (`sim.physics.borrow`: no reference counting in the helper calls).
     """
     truth = borrow(truth)
     f = borrow(f)
@@ -653,6 +697,12 @@ def _sample_kernel(truth, time_us, f, ist, hist):
         gx = _clip(truth[om] + st[_S_GYRO_BIAS] + normals[pos + 3] * sigma_g, lim_g)
         gy = _clip(truth[om + 1] + st[_S_GYRO_BIAS + 1] + normals[pos + 4] * sigma_g, lim_g)
         gz = _clip(truth[om + 2] + st[_S_GYRO_BIAS + 2] + normals[pos + 5] * sigma_g, lim_g)
+        out[_O_IMU] = ax
+        out[_O_IMU + 1] = ay
+        out[_O_IMU + 2] = az
+        out[_O_IMU + 3] = gx
+        out[_O_IMU + 4] = gy
+        out[_O_IMU + 5] = gz
         pos += 12
     if baro_up:
         flags |= _F_BARO

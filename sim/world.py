@@ -36,7 +36,7 @@ from sim.physics import layout as L
 from sim.physics.entry import entry_point
 from sim.physics.state import VehicleState
 from sim.physics.view import VehicleView
-from sim.sensors import SensorReadings, SensorSuite
+from sim.sensors import _O_IMU, SensorReadings, SensorSuite
 from sim.sim_params import SimParams
 
 #: Ground truth as the world hands it out: a snapshot, or the fast path's live view.
@@ -204,8 +204,11 @@ class SimWorld:
         self.on_divergence = on_divergence
         self.divergences = 0
         self.steps = 0
-        self.consumed_mah = 0.0
-        self.consumed_j = 0.0
+        # battery charge / energy drawn, the step and the divergence limit: one vector, which
+        # the lockstep kernel (sim.lockstep_kernel) updates in place (W_* indices there)
+        self._wst = np.zeros(6)
+        self._wst[2] = self.step_us * 1e-6
+        self._wst[3] = _RATE_LIMIT_SQ
         self.stop_step = 0
         if self.spawn_motors_stopped:
             model.reset(self.spawn_alt_m, motor_omega_rad_s=(0.0, 0.0, 0.0, 0.0))
@@ -213,6 +216,43 @@ class SimWorld:
         self._view = model.view() if self._fast else None
         self._state = self._view if self._fast else model.state()
         self.apply_all_params()
+
+    @property
+    def consumed_mah(self) -> float:
+        """Battery charge drawn since the last reset, mAh."""
+        return float(self._wst[0])
+
+    @consumed_mah.setter
+    def consumed_mah(self, value: float) -> None:
+        self._wst[0] = value
+
+    @property
+    def consumed_j(self) -> float:
+        """Battery energy drawn since the last reset, J."""
+        return float(self._wst[1])
+
+    @consumed_j.setter
+    def consumed_j(self, value: float) -> None:
+        self._wst[1] = value
+
+    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(view vector, world vector) for the lockstep kernel (`sim.lockstep_kernel`), or None
+        when the model has no fast path. The world vector's sub-step entries are set here from
+        the model (`VehicleModel.kernel_arrays`); the model's arrays come from the model."""
+        if not self._fast:
+            return None
+        return self._view.buf, self._wst
+
+    def kernel_diverged(self) -> tuple[Truth, SensorReadings]:
+        """After the lockstep kernel stepped to a diverged state (`lockstep_kernel.DIVERGED`;
+        the step is counted): reset as `step` does; returns (truth, readings) of the step."""
+        return self._diverged(self._view)
+
+    def kernel_imu(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """(accel, gyro) of the latest IMU sample, as the sample kernel returned them."""
+        o = self.sensors._out.tolist()
+        imu = _O_IMU
+        return (o[imu], o[imu + 1], o[imu + 2]), (o[imu + 3], o[imu + 4], o[imu + 5])
 
     @property
     def time_us(self) -> int:
@@ -251,8 +291,9 @@ class SimWorld:
             diverged, current_a, voltage_v = _view_health_entry(buf, _RATE_LIMIT_SQ)
             if not diverged:
                 if math.isfinite(current_a):
-                    self.consumed_mah += current_a * dt_s / 3.6
-                    self.consumed_j += current_a * voltage_v * dt_s
+                    wst = self._wst  # consumed mAh, J
+                    wst[0] += current_a * dt_s / 3.6
+                    wst[1] += current_a * voltage_v * dt_s
                 return view, self.sensors.sample(view, steps * self.step_us)
             state = view
         else:
@@ -260,16 +301,21 @@ class SimWorld:
             self.steps += 1
         self._state = state
         if state_diverged(state):
-            self.divergences += 1
-            self.reset_vehicle()
-            state = self._state
-            if self.on_divergence is not None:
-                self.on_divergence(self.time_us, self.divergences)
-            return state, self.sensors.sample(state, self.time_us)
+            return self._diverged(state)
         current_a = float(state.battery_current_a)
         if math.isfinite(current_a):
             self.consumed_mah += current_a * dt_s / 3.6
             self.consumed_j += current_a * float(state.battery_voltage_v) * dt_s
+        return state, self.sensors.sample(state, self.time_us)
+
+    def _diverged(self, state: Truth) -> tuple[Truth, SensorReadings]:
+        """A step ended in a diverged `state`: count it, reset to spawn, report, sample."""
+        self._state = state
+        self.divergences += 1
+        self.reset_vehicle()
+        state = self._state
+        if self.on_divergence is not None:
+            self.on_divergence(self.time_us, self.divergences)
         return state, self.sensors.sample(state, self.time_us)
 
     def reset_vehicle(self) -> None:

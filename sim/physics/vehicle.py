@@ -218,6 +218,28 @@ class VehicleModel:
         if status != ADVANCE_OK:
             self._advance_again(status, motor_cmd_norm, noise, out)
 
+    def kernel_arrays(self, duration_s: float) -> tuple[np.ndarray, np.ndarray, int, float] | None:
+        """(memory, noise block, sub-steps, sub-step s) for running `dynamics.advance_mem`
+        inside another kernel (`sim.lockstep_kernel`) with steps of `duration_s`.
+
+        Prepares the memory's header for that duration, as the first `advance_fast` would.
+        None when such a step cannot go that way: the airframe is too stiff for the rate, or
+        one step takes more sub-steps than the noise block holds. The caller refills the
+        block the way `advance_fast` does (`advance_fast` itself, when the kernel says so).
+        """
+        if self._stiffness_error is not None:
+            return None
+        self._prepare_duration(duration_s)
+        if self._fresh_noise:
+            return None
+        return self._mem, self._noise_block, self._fast_n, self._fast_dt_s
+
+    def refill_noise(self) -> None:
+        """Draw the next noise block (what `advance_fast` does when the kernel asks for it);
+        only when `dynamics.advance_mem` returned ADVANCE_NEED_NOISE, or the stream changes."""
+        self._rng.standard_normal(out=self._noise_block)
+        self._hdr[L.M_ROW] = 0.0
+
     def _advance_checked(self, motor_cmd_norm: object, noise: np.ndarray, out: np.ndarray) -> int:
         """The kernel call for a command that is not 4 plain numbers (raises if it is bad)."""
         c0, c1, c2, c3 = self._check_cmd(motor_cmd_norm).tolist()  # type: ignore[arg-type]
@@ -229,8 +251,7 @@ class VehicleModel:
         """After a kernel call that did not step: refill the noise block and retry with the
         command it already loaded (clipped), or refuse the command."""
         if status == ADVANCE_NEED_NOISE:
-            self._rng.standard_normal(out=self._noise_block)
-            self._hdr[L.M_ROW] = 0.0
+            self.refill_noise()
             c0, c1, c2, c3 = self._cmd.tolist()
             if _advance_mem(self._mem, noise, out, c0, c1, c2, c3) == ADVANCE_OK:
                 return

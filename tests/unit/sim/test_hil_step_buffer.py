@@ -76,8 +76,12 @@ def _state(session: HilSession) -> tuple:
     )  # fmt: skip
 
 
+@pytest.mark.parametrize("in_place", [False, True])
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
-def test_fast_answer_path_leaves_the_session_where_the_parser_does(seed):
+def test_fast_answer_path_leaves_the_session_where_the_parser_does(seed, in_place):
+    """`receive` of a view of the server's buffer, or (in_place) `receive_from` the buffer
+    itself (the answer decoded there by `sim.lockstep_kernel.clean_answer`)."""
+    rbuf = bytearray(1 << 16)
     fast, _ = make_session()
     ref, _ = make_session()
     ref.decoder.clean_actuator = lambda data: None  # every byte through HilDecoder.feed
@@ -92,8 +96,12 @@ def test_fast_answer_path_leaves_the_session_where_the_parser_does(seed):
             chunks = [raw[:cut], raw[cut:]]
         for chunk in chunks:
             before = fast.counters.actuator
-            buf = bytearray(chunk)  # as the server hands it over: a view of its receive buffer
-            assert fast.receive(memoryview(buf)) == ref.receive(chunk)
+            if in_place:
+                rbuf[: len(chunk)] = chunk
+                got = fast.receive_from(rbuf, len(chunk))
+            else:  # as the server hands it over: a view of its receive buffer
+                got = fast.receive(memoryview(bytearray(chunk)))
+            assert got == ref.receive(chunk)
             fast_hits += fast.counters.actuator - before
             assert _state(fast) == _state(ref)
     assert fast_hits > 50

@@ -285,13 +285,16 @@ def build_fcu(cfg: FcuConfig, *, on_ready=None) -> tuple[FcuRuntime, object]:
         last_state: list = [False, None, -1]
         truth_by_recorder = tap is not None and tap.truth_by_recorder
 
+        # what a telemetry message built later reads: this runtime's last answer and the HIL
+        # decoder's latest ESC rpm (the decoder is replaced on a reconnect: looked up each time)
+        telemetry.outputs_of = lambda: runtime_ref[0].last_outputs
+        telemetry.esc_rpm_of = lambda: runtime_ref[0].decoder.esc_rpm
+
         def refresh(frame: SensorFrame) -> None:
             # Registered before the protocols, so they all see this cycle's data.
-            runtime = runtime_ref[0]
-            decoder = runtime.decoder
+            telemetry.on_frame(frame)
+            decoder = runtime_ref[0].decoder
             esc_rpm = decoder.esc_rpm
-            telemetry.on_frame(frame, runtime.last_outputs)
-            telemetry.esc_rpm = esc_rpm
             if tap is None:
                 return
             if truth_by_recorder:
@@ -312,7 +315,8 @@ def build_fcu(cfg: FcuConfig, *, on_ready=None) -> tuple[FcuRuntime, object]:
                 recorder.event(frame.time_us, "mode", {"mode": mode, "name": mode_object.name})
             last_state[:] = (armed, mode_object, mode)
 
-        gcs.on_each_cycle(refresh)
+        # without a recorder only the telemetry queue is fed every cycle: its own method
+        gcs.on_each_cycle(refresh if tap is not None else telemetry.on_frame)
         on_text = None
         if recorder is not None:
 

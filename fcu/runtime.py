@@ -11,7 +11,7 @@ the core's motor answer before it goes out (the DO_MOTOR_TEST override while dis
 
 Lockstep fast path: while sensor frames keep coming, the loop blocks on the sim socket alone (one
 `recv_into` with a receive timeout: `HilClientLink.receive`; the sensor frame is decoded from the
-buffer straight into a `SensorFrame`, `HilClientLink.next_frame`), runs the cycles of one GCS
+buffer straight into a `SensorFrame`: `HilClientLink.await_frame`), runs the cycles of one GCS
 poll period in one tight loop (`_lockstep_pass`) and looks at the GCS sockets once per
 `GCS_POLL_PERIOD_US` of *sim* time (a zero-timeout `poll` on a poll object registered once,
 then the links' polls if any is readable): on a 10 ms sim-time grid, so when a command takes
@@ -187,16 +187,12 @@ class FcuRuntime:
         a reconnect only in `_ensure_sim`).
         """
         hil = self.hil
-        next_frame, receive, send_actuator = hil.next_frame, hil.receive, hil.send_actuator
+        await_frame, send_actuator = hil.await_frame, hil.send_actuator
         decoder, on_other = self.decoder, self._on_sim_message
         next_poll_us = self._next_gcs_poll_us
-        frame = next_frame(decoder, on_other)
+        frame = await_frame(decoder, on_other)
         if frame is None:
-            if not receive(True):
-                return False  # nothing within HIL_WAIT_S, or the sim closed the link
-            frame = next_frame(decoder, on_other)
-            if frame is None:
-                return False  # a partial frame, or only other messages
+            return False  # nothing within HIL_WAIT_S, a closed link, a partial frame, ...
         if self._sim_reconnected or not self._ready_announced:
             self.run_cycle(frame)  # with the once-only checks (and perhaps a reboot)
             frame = None
@@ -216,13 +212,9 @@ class FcuRuntime:
             t = self.sim_time_us
             if t >= next_poll_us or t < poll_from_us or self._reboot_requested:
                 break
-            frame = next_frame(decoder, on_other)
+            frame = await_frame(decoder, on_other)
             if frame is None:
-                if not receive(True):
-                    break  # no frame in time, or a closed link: the next pass finds out
-                frame = next_frame(decoder, on_other)
-                if frame is None:
-                    break  # a partial frame, or only other messages: the same
+                break  # no frame in time, a closed link, ...: the next pass finds out
         t = self.sim_time_us
         if t >= next_poll_us or t < poll_from_us or self._reboot_requested:
             self._next_gcs_poll_us = (t // GCS_POLL_PERIOD_US + 1) * GCS_POLL_PERIOD_US

@@ -14,7 +14,10 @@ something to do and are not called at all until then. On cycles where none is du
 every-cycle hooks run; otherwise all run in registration order, as they always did, with
 every link corked (`Link.cork`): what they send to every peer leaves in one datagram (or one
 TCP write) per link and peer instead of one per message, fewer system calls and fewer
-wake-ups of the ground stations.
+wake-ups of the ground stations. Hooks that act on what the control core did (`on_change`: a
+mode or arming change, a status text, mission progress, a new home) are scheduled hooks woken
+by the endpoint itself on the cycle the core shows a change, so on a cycle where nothing is due
+and nothing changed `on_cycle` costs the every-cycle hooks and two comparisons.
 """
 
 from __future__ import annotations
@@ -64,6 +67,11 @@ class GcsEndpoint:
         self._cycle_hooks: list[Callable[[SensorFrame], None]] = []  # every cycle
         self._hooks: list[list] = []  # [due_us or None (every cycle), hook], registration order
         self._next_due_us = NEVER_US  # earliest due time of the scheduled hooks
+        self.time_us = 0  # the sim time (µs) of the last cycle
+        self._watched = None  # the core whose changes wake the `on_change` hooks
+        self._seen_changes = -1
+        self._seen_home: object = None
+        self._change_entries: list[list] = []
         self._idle_hooks: list[Callable[[float], None]] = []
         self._sim_link_hooks: list[Callable[[bool], None]] = []
         self._sim_param_hooks: list[Callable[[mavlink2.MAVLink_message], None]] = []
@@ -98,6 +106,24 @@ class GcsEndpoint:
 
         return wake
 
+    def on_change(self, hook: DueHook, core) -> Callable[[int], None]:
+        """`on_due(hook)`, also woken on the first cycle on which `core` (the control core)
+        shows a change: its `changes` counter moved (arming, mode, status text, mission
+        progress) or its `home` is another object. The hook returns its own next due time as
+        for `on_due` (None: only when woken). A core without the counter (a test double): the
+        hook runs every cycle."""
+        if not hasattr(core, "changes"):
+            entry = [None, hook]
+            self._cycle_hooks.append(hook)
+            self._hooks.append(entry)
+            return lambda time_us=0: None
+        if self._watched is not None and self._watched is not core:
+            raise ValueError("one GcsEndpoint watches one control core")
+        self._watched = core
+        wake = self.on_due(hook)
+        self._change_entries.append(self._hooks[-1])
+        return wake
+
     def on_idle(self, hook: Callable[[float], None]) -> None:
         """Called with the monotonic wall time while the sim is away (heartbeats keep going)."""
         self._idle_hooks.append(hook)
@@ -122,6 +148,15 @@ class GcsEndpoint:
 
     def on_cycle(self, frame: SensorFrame) -> None:
         t = frame.time_us
+        self.time_us = t
+        core = self._watched
+        if core is not None and (
+            core.changes != self._seen_changes or core.home is not self._seen_home
+        ):
+            self._seen_changes, self._seen_home = core.changes, core.home
+            for entry in self._change_entries:
+                entry[0] = 0
+            self._next_due_us = 0
         if t < self._next_due_us:
             for hook in self._cycle_hooks:
                 hook(frame)

@@ -107,14 +107,17 @@ class HeartbeatProtocol:
         self._next_prearm_check_us = 0
         self._last_prearm_display_us: int | None = None
         self.extra_heartbeats = 0
-        self.last_time_us = 0
-        # `Autopilot.changes` as of the last full look (None: an autopilot without the counter,
-        # looked at every cycle)
-        self._seen_changes: int | None = -1 if hasattr(autopilot, "changes") else None
         gcs.on("HEARTBEAT", self._on_heartbeat)
-        gcs.on_each_cycle(self._on_cycle)
+        # runs when a heartbeat or pre-arm check is due and on the cycle the core changed (mode,
+        # arming, a queued status text): not on the other cycles
+        gcs.on_change(self._on_cycle, autopilot)
         gcs.on_idle(self._on_idle)
         gcs.on_sim_link(self._on_sim_link)
+
+    @property
+    def last_time_us(self) -> int:
+        """The sim time (µs) of the last control cycle."""
+        return self.gcs.time_us
 
     def banner(self) -> list[tuple[int, str]]:
         return [
@@ -181,22 +184,11 @@ class HeartbeatProtocol:
         for text in failures:
             self.send_text(_F.MAV_SEVERITY_CRITICAL, text)
 
-    def _on_cycle(self, frame: SensorFrame) -> None:
+    def _on_cycle(self, frame: SensorFrame) -> int:
+        """Banner, queued texts, the extra heartbeat after a mode or arming change, the 1 Hz
+        heartbeat and pre-arm check; the next sim time (µs) one of the last two is due."""
         t = frame.time_us
-        self.last_time_us = t
         ap = self.autopilot
-        seen = self._seen_changes
-        if seen is not None:
-            # Nothing queued, no mode/arming change since the last look and nothing due: the
-            # common 400 Hz case returns here.
-            if (
-                t < self._next_us
-                and t < self._next_prearm_check_us
-                and ap.changes == seen
-                and self._banner_sent
-            ):
-                return
-            self._seen_changes = ap.changes
         if not self._banner_sent:
             self.send_banner()
             # ArduPilot shows the first pre-arm reasons one display period after boot.
@@ -205,7 +197,7 @@ class HeartbeatProtocol:
             for severity, text in ap.drain_statustext():
                 self.send_text(severity, text)
         # Mode and armed state: compared with the last heartbeat's only when either object
-        # changed since the previous cycle (a cheap identity test on the 400 Hz path).
+        # changed since the previous look (a cheap identity test).
         mode, armed = ap.mode, ap.armed
         changed = False
         if mode is not self._seen_mode or armed is not self._seen_armed:
@@ -221,6 +213,8 @@ class HeartbeatProtocol:
             self._send_heartbeat()
         if t >= self._next_prearm_check_us:
             self._report_prearm(t)
+        nxt = self._next_us
+        return nxt if nxt < self._next_prearm_check_us else self._next_prearm_check_us
 
     def _on_idle(self, wall_s: float) -> None:
         if wall_s >= self._next_wall_s:

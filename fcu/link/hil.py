@@ -124,10 +124,17 @@ _WIRE = {w.id: w for w in (_W_SENSOR, _W_GPS, _W_TRUTH, _W_BATTERY, _W_ESC, _W_A
 # HIL_SENSOR's wire order is its declaration order (8-byte time first, then the floats)
 assert list(_W_SENSOR.at.values()) == list(range(16))
 assert mavlink2.MAVLink_hil_sensor_message.unpacker.format == "<QfffffffffffffIB"
-#: HIL_SENSOR's time and 13 floats (the part `sensor_from` unpacks in place), then the flags.
-_SENSOR_HEAD = struct.Struct("<Q13f")
-_SENSOR_HEAD_LEN = _SENSOR_HEAD.size  # 60
-_SENSOR_FLAGS_END = _SENSOR_HEAD_LEN + 4
+#: HIL_SENSOR's time, 13 floats and `fields_updated` unpacked in place by `sensor_from`, by
+#: the payload's (trimmed) length: the flags' trailing zero bytes (and the zero `id`) are cut
+#: off on the wire, so a frame with only IMU bits (< 256) is 61 bytes long, one with mag or
+#: baro bits (< 65536) 62. Other lengths (63, or shorter than the floats) take the padded path.
+_SENSOR_BY_LEN = {
+    61: struct.Struct("<Q13fB"),
+    62: struct.Struct("<Q13fH"),
+    64: struct.Struct("<Q13fI"),
+    65: struct.Struct("<Q13fI"),  # the `id` byte (the last) is not read
+}
+assert all(len(s.unpack(bytes(s.size))) == 15 for s in _SENSOR_BY_LEN.values())
 _G = _W_GPS.at
 _GPS_FIELDS = itemgetter(*(_G[n] for n in ("time_usec", "fix_type", "lat", "lon", "alt", "eph",
                                            "epv", "vn", "ve", "vd",
@@ -147,6 +154,18 @@ _ARR_LEN = mavlink2.MAVLink_debug_float_array_message.lengths[3]  # 58 floats
 assert mavlink2.MAVLink_debug_float_array_message.unpacker.format.startswith("<QH10s")
 _ARR_NAME_AT = struct.calcsize("<QH")
 _TRUTH_NAME_BYTES = TRUTH_ARRAY_NAME.encode()
+# `HilDecoder.feed_from`'s in-place reads: the truth message whole (its wire order below), the
+# array's name ("TRUTH" up to its first NUL, as `feed_payload` and pymavlink read it), the ESC rpm
+_TRUTH_ID, _ARRAY_ID, _ESC_ID = _W_TRUTH.id, _W_ARRAY.id, _W_ESC.id
+assert mavlink2.MAVLink_hil_state_quaternion_message.unpacker.format == "<Q4ffffiiihhhHHhhh"
+_W_TRUTH_UNPACK_FROM = struct.Struct("<Q4ffffiiihhhHHhhh").unpack_from
+_ARR_NAME_END = _ARR_NAME_AT + 10
+assert len(_TRUTH_NAME_BYTES) == 5
+_ESC_RPM_AT = struct.calcsize("<4H4H4H")  # voltage, current, totalcurrent before rpm
+assert mavlink2.MAVLink_esc_telemetry_1_to_4_message.unpacker.format == "<4H4H4H4H4H4B"
+assert _W_ESC.at["rpm"] == 12  # the fourth u16[4] in wire order
+_ESC_RPM_END = _ESC_RPM_AT + 8
+_ESC_RPM_UNPACK_FROM = struct.Struct("<4H").unpack_from
 
 
 def _padded(payload, size: int):
@@ -177,7 +196,7 @@ class HilDecoder:
         """The latest DEBUG_FLOAT_ARRAY "TRUTH": (time_us, its data list), or None."""
         raw = self._truth_raw
         if raw is not None:  # from `feed_payload`: unpacked on first read (the recorder's)
-            v = _W_ARRAY.unpack(raw)
+            v = _W_ARRAY.unpack(_padded(raw, _W_ARRAY.size))
             self._truth_array = (int(v[_ARR_T]), list(v[_ARR_DATA : _ARR_DATA + _ARR_LEN]))
             self._truth_raw = None
         return self._truth_array
@@ -217,8 +236,7 @@ class HilDecoder:
         """Take the payload of one whole, CRC-checked frame of a `WIRE_IDS` message (trimmed or
         not); return a frame when it completes one (HIL_SENSOR). Same result as `feed`."""
         if msg_id == HIL_SENSOR_ID:
-            v = _W_SENSOR.unpack(_padded(payload, _W_SENSOR.size))
-            return self._sensor_values(v, v[14])
+            return self._sensor_values(_W_SENSOR.unpack(_padded(payload, _W_SENSOR.size))[:15])
         w = _WIRE[msg_id]
         if w is _W_ARRAY:
             raw = bytes(_padded(payload, w.size))
@@ -240,32 +258,53 @@ class HilDecoder:
             self._battery_values(v[_BAT_V : _BAT_V + 10], v[_BAT_I], v[_BAT_R])
         return None
 
+    def feed_from(self, msg_id: int, buf: bytearray, at: int, length: int) -> None:
+        """`feed_payload(msg_id, buf[at:at + length])` for a message other than HIL_SENSOR,
+        unpacked in place where the (trimmed) payload holds what is read: the truth quaternion
+        message whole, the ESC rpm, the array's name (its payload is kept as it came).
+        Same result as `feed_payload`."""
+        if msg_id == _TRUTH_ID and length == _W_TRUTH.size:
+            (t, qw, qx, qy, qz, p, q, r, lat, lon, alt, vx, vy, vz, _ias, _tas, xacc, yacc,
+             zacc) = _W_TRUTH_UNPACK_FROM(buf, at)  # fmt: skip
+            self._truth_values((qw, qx, qy, qz), t, p, q, r, lat, lon, alt, vx, vy, vz, xacc,
+                               yacc, zacc)  # fmt: skip
+            return
+        if msg_id == _ARRAY_ID and length >= _ARR_NAME_END:
+            name_at = at + _ARR_NAME_AT
+            if buf.startswith(_TRUTH_NAME_BYTES, name_at) and not buf[name_at + 5]:
+                self._truth_raw = bytes(buf[at : at + length])  # padded when read
+            else:
+                self.counters.other += 1
+            return
+        if msg_id == _ESC_ID and length >= _ESC_RPM_END:
+            r0, r1, r2, r3 = _ESC_RPM_UNPACK_FROM(buf, at + _ESC_RPM_AT)
+            self.esc_rpm = (float(r0), float(r1), float(r2), float(r3))
+            return
+        self.feed_payload(msg_id, memoryview(buf)[at : at + length])
+
     def sensor_from(self, buf: bytearray, at: int, length: int) -> SensorFrame | None:
         """`feed_payload(HIL_SENSOR_ID, buf[at:at + length])` without copying the payload out:
-        the time and the 13 floats are unpacked in place when the (trimmed) payload holds them
-        all, the rest of `buf` beyond the payload is not read. Same result as `feed_payload`."""
-        if length >= _SENSOR_HEAD_LEN:
-            flags_end = at + (length if length < _SENSOR_FLAGS_END else _SENSOR_FLAGS_END)
-            flags = int.from_bytes(buf[at + _SENSOR_HEAD_LEN : flags_end], "little")
-            return self._sensor_values(_SENSOR_HEAD.unpack_from(buf, at), flags)
+        the time, the 13 floats and the flags in one `unpack_from` for the usual (trimmed)
+        lengths, the rest of `buf` beyond the payload not read. Same result as `feed_payload`."""
+        layout = _SENSOR_BY_LEN.get(length)
+        if layout is not None:
+            return self._sensor_values(layout.unpack_from(buf, at))
         v = _W_SENSOR.unpack(_padded(buf[at : at + length], _W_SENSOR.size))
-        return self._sensor_values(v, v[14])
+        return self._sensor_values(v[:15])
 
     def _sensor(self, m: mavlink2.MAVLink_hil_sensor_message) -> SensorFrame | None:
         return self._sensor_values(
-            (m.time_usec, m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro, m.xmag, m.ymag,
-             m.zmag, m.abs_pressure, m.diff_pressure, m.pressure_alt, m.temperature),
-            m.fields_updated,
+            (int(m.time_usec), m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro, m.xmag,
+             m.ymag, m.zmag, m.abs_pressure, m.diff_pressure, m.pressure_alt, m.temperature,
+             int(m.fields_updated)),
         )  # fmt: skip
 
-    def _sensor_values(self, v: tuple, fields_updated: int) -> SensorFrame | None:
-        """HIL_SENSOR fields in wire order (time_usec, xacc, ..., temperature[, ...]) and
-        `fields_updated`."""
-        # Runs every control cycle: finiteness tested value by value, no generators.
+    def _sensor_values(self, v: tuple) -> SensorFrame | None:
+        """HIL_SENSOR fields in wire order (time_usec: int, xacc, ..., temperature,
+        fields_updated: int), 15 values."""
+        # Runs every control cycle: one tuple unpack, finiteness tested value by value.
+        t, ax, ay, az, gx, gy, gz, mx, my, mz, p_hpa, _diff, _alt, temp_c, flags = v
         isfinite = math.isfinite
-        t = int(v[0])
-        ax, ay, az, gx, gy, gz = v[1:7]
-        flags = int(fields_updated)
         if not (
             isfinite(ax)
             and isfinite(ay)
@@ -280,22 +319,18 @@ class HilDecoder:
         imu = make_imu_sample(t, (ax, ay, az), (gx, gy, gz))
         baro = None
         if flags & _ABS_PRESSURE:
-            p_hpa, temp_c = v[10], v[13]
             if isfinite(p_hpa) and isfinite(temp_c) and p_hpa > 0:
                 baro = make_baro_sample(t, p_hpa * 100.0, temp_c)
             else:
                 self.counters.rejected += 1
         mag = None
         if flags & _MAG:
-            mx, my, mz = v[7:10]
             if isfinite(mx) and isfinite(my) and isfinite(mz):
                 mag = make_mag_sample(t, (mx, my, mz))
             else:
                 self.counters.rejected += 1
         frame = make_sensor_frame(t, imu, baro, mag, self._gps, self._battery, self._truth)
-        self._gps = None
-        self._battery = None
-        self._truth = None
+        self._gps = self._battery = self._truth = None
         self.last_time_us = t
         self.counters.sensor_frames += 1
         return frame

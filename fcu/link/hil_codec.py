@@ -100,6 +100,7 @@ ACTUATOR_PAYLOAD_LEN = _ACTUATOR_STRUCT.size
 #: The quad's payload: 4 controls, the 12 unused ones zero (pad bytes, written as zeros).
 _ACTUATOR_QUAD_STRUCT = struct.Struct("<QQ4f48xB")
 assert _ACTUATOR_QUAD_STRUCT.size == ACTUATOR_PAYLOAD_LEN
+_FULL_END = HEADER_LEN + ACTUATOR_PAYLOAD_LEN  # where the CRC of an untrimmed frame goes
 
 
 class ActuatorFramer:
@@ -111,11 +112,14 @@ class ActuatorFramer:
     `msg.pack(mav)` (tests/unit/fcu/test_hil_codec.py checks it frame by frame).
     """
 
-    __slots__ = ("_buf", "_view")
+    __slots__ = ("_buf", "_crc_span", "_frame", "_view")
 
     def __init__(self, sysid: int, compid: int) -> None:
         self._buf = bytearray(HEADER_LEN + ACTUATOR_PAYLOAD_LEN + CRC_LEN)
         self._view = memoryview(self._buf)
+        # the whole (untrimmed) frame and what its CRC covers, as views made once
+        self._frame = self._view[: _FULL_END + CRC_LEN]
+        self._crc_span = self._view[1:_FULL_END]
         _HEADER.pack_into(self._buf, 0, MAGIC_V2, ACTUATOR_PAYLOAD_LEN, 0, 0, 0, sysid, compid,
                           _ACTUATOR_ID_LOW, _ACTUATOR_ID_HIGH)  # fmt: skip
 
@@ -127,7 +131,13 @@ class ActuatorFramer:
         next call."""
         buf = self._buf
         _ACTUATOR_QUAD_STRUCT.pack_into(buf, HEADER_LEN, time_us, flags, m0, m1, m2, m3, mode)
-        return self._seal(seq)
+        if not mode:
+            return self._seal(seq)  # disarmed: the payload is trimmed
+        # armed (every flying cycle): `mode` is the last payload byte, so nothing is trimmed
+        buf[1] = ACTUATOR_PAYLOAD_LEN
+        buf[4] = seq
+        _CRC.pack_into(buf, _FULL_END, mcrf4xx(_ACTUATOR_EXTRA, mcrf4xx(self._crc_span)))
+        return self._frame
 
     def controls(
         self, time_us: int, controls: list[float], mode: int, flags: int, seq: int

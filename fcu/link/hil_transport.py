@@ -7,12 +7,16 @@ for everything that is not hot). The fcu loop reads it with `receive()` + `next_
   (the socket's SO_RCVTIMEO, so the lockstep wait is that one syscall, no `poll` before it), or
   only what is there;
 - `next_frame(decoder, on_other)` walks the buffered bytes frame by frame while they are clean
-  MAVLink 2 (whole, unsigned, known id, good CRC) and gives each HIL message's payload straight
-  to `HilDecoder.feed_payload` — no pymavlink message objects, no `Received` — returning at the
-  first HIL_SENSOR with its `SensorFrame` (the rest stays buffered, so a frame's cycle runs
-  before anything after it is decoded). Everything else (other message types, MAVLink 1,
-  signed frames, bad CRCs, garbage) goes to pymavlink from that byte on, exactly as a plain
-  pymavlink link would parse it, and comes out through `decoder.feed` / `on_other(rx)`.
+  MAVLink 2 (whole, unsigned, known id, good CRC) and has the decoder unpack each HIL message
+  in place in the buffer (`HilDecoder.sensor_from` / `feed_from`) — no pymavlink message
+  objects, no `Received`, no payload copies — returning at the first HIL_SENSOR with its
+  `SensorFrame` (the rest stays buffered, so a frame's cycle runs before anything after it is
+  decoded). Everything else (other message types, MAVLink 1, signed frames, bad CRCs, garbage)
+  goes to pymavlink from that byte on, exactly as a plain pymavlink link would parse it, and
+  comes out through `decoder.feed` / `on_other(rx)`;
+- `await_frame(decoder, on_other)` is the lockstep loop's one call per cycle: what is buffered,
+  else one blocking `receive`; a receive that holds exactly one clean HIL_SENSOR (three steps
+  in four: the 100 Hz messages come with the others) is checked and decoded without the walk.
 
 The tap sees every frame in both directions, byte for byte; counters count as pymavlink's
 path counts. `send_actuator` packs HIL_ACTUATOR_CONTROLS without pymavlink, in place into one
@@ -42,6 +46,8 @@ ARMED_MODE_FLAG = 128  # MAV_MODE_FLAG_SAFETY_ARMED
 _ZERO_CONTROLS = (0.0,) * 16
 _ZERO_TAIL_4 = (0.0,) * 12
 _MAX_FRAME = 280  # a MAVLink 2 frame with signature
+_SENSOR_CRC_EXTRA = CRC_EXTRA_BYTES[HIL_SENSOR_ID]
+assert HIL_SENSOR_ID < 256  # the fast path in `await_frame` reads the id's low byte only
 RX_BUFFER_BYTES = 1 << 16
 #: Default wall time `receive(wait=True)` blocks for (the fcu's lockstep wait).
 RECV_TIMEOUT_S = 0.02
@@ -118,7 +124,9 @@ class HilClientLink(TcpClientLink):
         if sock is None:
             return False
         end = self._end
-        if end > RX_BUFFER_BYTES - _MAX_FRAME:
+        if self._start == end:  # all parsed: start over at the front
+            self._start = self._end = end = 0
+        elif end > RX_BUFFER_BYTES - _MAX_FRAME:
             end = self._compact()
             if end == RX_BUFFER_BYTES:
                 return True  # full of unparsed bytes (`next_frame` was not called): parse first
@@ -187,6 +195,45 @@ class HilClientLink(TcpClientLink):
             if not pending:
                 return None
 
+    def await_frame(
+        self, decoder: HilDecoder, on_other: Callable[[Received], None]
+    ) -> SensorFrame | None:
+        """The next sensor frame: from what is buffered (`next_frame`), else from one
+        `receive(True)`. None if none came: nothing within `recv_timeout_s`, a closed link, or
+        only part of a frame or other messages. The lockstep loop's one call per cycle (the
+        buffer is usually empty: straight to the receive)."""
+        if self._start != self._end or self._pending:
+            frame = self.next_frame(decoder, on_other)
+            if frame is not None:
+                return frame
+        if not self.receive(True):
+            return None
+        # The usual lockstep step: the buffer holds exactly one clean HIL_SENSOR (unsigned
+        # MAVLink 2, good CRC) from a peer already seen. `_walk` in short: checked, counted,
+        # tapped and decoded here; anything else is walked as usual.
+        buf, end = self._buf, self._end
+        if (
+            self._start == 0
+            and end == buf[1] + 12
+            and buf[7] == HIL_SENSOR_ID
+            and buf[0] == MAGIC_V2
+            and not (buf[2] or buf[8] or buf[9])
+            and self._seen
+            and self.signing is None
+            and not self._pymavlink_partial
+            and mcrf4xx(_SENSOR_CRC_EXTRA, mcrf4xx(self._view[1 : end - 2]))
+            == (buf[end - 2] | (buf[end - 1] << 8))
+        ):
+            self._start = end
+            counters = self.counters
+            counters.rx_bytes += end
+            counters.rx_frames += 1
+            self.lean_frames += 1
+            if self.tap is not None:
+                self.tap(self.name, "rx", self._peer_text, bytes(buf[:end]))
+            return decoder.sensor_from(buf, 10, end - 12)
+        return self.next_frame(decoder, on_other)
+
     def _pymavlink(self, data: bytes) -> None:
         """Parse `data` with the link's pymavlink parser into `_pending`."""
         self._parse(self.remote, data, self._pending)
@@ -234,7 +281,7 @@ class HilClientLink(TcpClientLink):
                 if frame is not None:
                     break
             else:
-                decoder.feed_payload(msg_id, view[i + 10 : fend - 2])
+                decoder.feed_from(msg_id, buf, i + 10, fend - i - 12)
             i = fend
         if frames:
             counters = self.counters

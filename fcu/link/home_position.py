@@ -22,7 +22,7 @@ class HomeAnnouncer:
         self._build = build
         self._last = None
         self.announced = 0
-        gcs.on_each_cycle(self._on_cycle)
+        gcs.on_change(self._on_cycle, autopilot)  # woken when `home` is another object
 
     def _on_cycle(self, frame: SensorFrame) -> None:
         home = self.autopilot.home

@@ -160,8 +160,6 @@ class MissionProtocol:
         self.counters = MissionCounters()
         self._last_done: dict[tuple, tuple[float, int]] = {}  # (type, sender) -> (when, count)
         self._last_current: tuple | None = None
-        # `Autopilot.changes` as of the last look (None: an autopilot without the counter)
-        self._seen_changes: int | None = -1 if hasattr(autopilot, "changes") else None
         for name, handler in (
             ("MISSION_COUNT", self._on_count),
             ("MISSION_ITEM_INT", self._on_item_int),
@@ -174,7 +172,9 @@ class MissionProtocol:
             ("MISSION_SET_CURRENT", self._on_set_current),
         ):
             gcs.on(name, handler)
-        gcs.on_each_cycle(self._on_cycle)
+        # runs on the cycle the core changed (reached item, progress, mode) and, while an
+        # upload is open, every cycle (its re-requests and timeouts)
+        self._wake = gcs.on_change(self._on_cycle, autopilot)
         gcs.on_idle(lambda _wall: self.tick())
 
     # -- helpers ---------------------------------------------------------------------------------
@@ -246,6 +246,7 @@ class MissionProtocol:
             return
         up = Upload(mt, req, count, last_rx_s=now)
         self.uploads[mt] = up
+        self._wake(0)  # tick from the next cycle on
         self._send_request(up)
 
     def _on_item_int(self, req: Request) -> None:
@@ -400,15 +401,9 @@ class MissionProtocol:
     def mission_current_message(self) -> mavlink2.MAVLink_message:
         return mission_current_message(self.ap)
 
-    def _on_cycle(self, frame: SensorFrame) -> None:
-        seen = self._seen_changes
-        if seen is not None:
-            changes = self.ap.changes
-            if changes == seen:  # no reached item, no progress or mode change since last cycle
-                if self.uploads:
-                    self.tick()
-                return
-            self._seen_changes = changes
+    def _on_cycle(self, frame: SensorFrame) -> int | None:
+        """Reached items and progress to every link, the open uploads' tick; due again on the
+        next cycle while an upload is open (else only when the core changes)."""
         for seq in self.ap.drain_mission_reached():
             self.gcs.broadcast(_M.MAVLink_mission_item_reached_message(seq))
         progress = self.ap.mission_progress
@@ -418,3 +413,6 @@ class MissionProtocol:
             self._last_current = progress
         if self.uploads:
             self.tick()
+            if self.uploads:
+                return frame.time_us + 1
+        return None

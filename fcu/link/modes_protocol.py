@@ -72,7 +72,7 @@ class ModesProtocol:
         vehicle_commands.request_handlers[MSG_ID_AVAILABLE_MODES] = self._request_available
         streams.builders["CURRENT_MODE"] = self.current_mode
         streams.builders["AVAILABLE_MODES_MONITOR"] = self.monitor
-        gcs.on_each_cycle(self._on_cycle)
+        gcs.on_change(self._on_cycle, autopilot)  # a mode change bumps the core's counter
 
     def current_mode(self) -> mavlink_all.MAVLink_current_mode_message:
         return current_mode_message(int(self.autopilot.mode.number))
@@ -97,7 +97,7 @@ class ModesProtocol:
     def _on_cycle(self, frame: SensorFrame) -> None:
         mode_object = self.autopilot.mode
         if mode_object is self._seen_mode_object:
-            return  # the same mode object as last cycle: the same mode
+            return  # the same mode object as last look: the same mode
         self._seen_mode_object = mode_object
         mode = int(mode_object.number)
         if mode != self._last_mode:

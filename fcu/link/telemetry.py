@@ -167,13 +167,19 @@ class VibrationEstimate:
 FRAME_BACKLOG = 400
 
 
+def _nothing() -> None:
+    return None
+
+
 class TelemetrySource:
     """Everything the telemetry messages are built from; fed once per control cycle.
 
-    `on_frame` only queues the frame (400 Hz); the latest samples and the vibration filter
-    catch up on the queued frames, in order, when a message is built from them (a few times
-    a second) or when `FRAME_BACKLOG` frames wait: the same values as updating every cycle,
-    one loop instead of a dozen attribute writes per cycle.
+    `on_frame` only queues the frame (400 Hz); the latest samples, the time and the vibration
+    filter catch up on the queued frames, in order, when a message is built from them (a few
+    times a second) or when `FRAME_BACKLOG` frames wait: the same values as updating every
+    cycle, one loop instead of a dozen attribute writes per cycle. The motor outputs and the
+    sim's ESC rpm are read when a message needs them, from `outputs_of` / `esc_rpm_of` (the
+    runtime's last answer and the HIL decoder's latest ESC_TELEMETRY), or as set.
     """
 
     def __init__(self, autopilot, *, sysid: int, pid_mask: Callable[[], int] | None = None) -> None:
@@ -181,7 +187,7 @@ class TelemetrySource:
         self.sysid = sysid
         #: GCS_PID_MASK source (ArduCopter default 0 = no PID_TUNING); read when due.
         self.pid_mask = pid_mask or (lambda: 0)
-        self.time_us = 0
+        self._time_us = 0
         self._imu: ImuSample | None = None
         self._baro: BaroSample | None = None
         self._mag: MagSample | None = None
@@ -189,19 +195,46 @@ class TelemetrySource:
         self._truth: TruthSample | None = None
         self._vibration = VibrationEstimate()
         self._frames: list[SensorFrame] = []  # fed, not caught up yet
-        self.outputs: MotorOutputs | None = None
-        self.esc_rpm: tuple[float, ...] | None = None
+        #: Where the motor outputs and the ESC rpm come from when a message is built.
+        self.outputs_of: Callable[[], MotorOutputs | None] = _nothing
+        self.esc_rpm_of: Callable[[], tuple[float, ...] | None] = _nothing
+        self._outputs: MotorOutputs | None = None  # the last outputs seen (kept over None)
         self._status: VehicleStatus | None = None
         self._status_time_us = -1
 
-    def on_frame(self, frame: SensorFrame, outputs: MotorOutputs | None) -> None:
-        self.time_us = frame.time_us
+    def on_frame(self, frame: SensorFrame) -> None:
+        """Queue this cycle's frame (every control cycle: an append and a length check)."""
         frames = self._frames
         frames.append(frame)
-        if outputs is not None:
-            self.outputs = outputs
         if len(frames) >= FRAME_BACKLOG:
             self._catch_up()
+
+    @property
+    def time_us(self) -> int:
+        """The sim time (µs) of the last frame fed."""
+        frames = self._frames
+        return frames[-1].time_us if frames else self._time_us
+
+    @property
+    def outputs(self) -> MotorOutputs | None:
+        """The last motor outputs the fcu answered with (None before the first)."""
+        outputs = self.outputs_of()
+        if outputs is not None:
+            self._outputs = outputs
+        return self._outputs
+
+    @outputs.setter
+    def outputs(self, value: MotorOutputs | None) -> None:
+        self.outputs_of = lambda: value
+
+    @property
+    def esc_rpm(self) -> tuple[float, ...] | None:
+        """The sim's latest motor rpm (ESC_TELEMETRY_1_TO_4), None before any."""
+        return self.esc_rpm_of()
+
+    @esc_rpm.setter
+    def esc_rpm(self, value: tuple[float, ...] | None) -> None:
+        self.esc_rpm_of = lambda: value
 
     def _catch_up(self) -> None:
         """Apply the queued frames in order: latest samples, vibration filter."""
@@ -210,6 +243,7 @@ class TelemetrySource:
             return
         self._vibration.update_many([f.imu for f in frames])
         self._imu = frames[-1].imu
+        self._time_us = frames[-1].time_us
         baro, mag, gps, truth = self._baro, self._mag, self._gps, self._truth
         for f in frames:
             if f.baro is not None:

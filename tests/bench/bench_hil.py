@@ -543,11 +543,13 @@ def test_fcu_runtime_cpu_per_cycle_around_autopilot_step_in_process(tmp_path):
 
 
 def test_fcu_per_cycle_gcs_hooks_cpu_in_process(tmp_path):
-    """Thread CPU per 400 Hz cycle of each per-cycle GCS hook (`GcsEndpoint.on_each_cycle`:
-    the app's refresh with the recording tap, heartbeat, missions, modes, home) in the fcu's
-    whole runtime on a GUIDED hover with recording on, the sim in process (`_InProcessSim`);
-    min over 6 blocks of 2 s of sim time. The figures include the timing wrapper (two
-    `thread_time` calls, ~0.3-0.5 µs per hook)."""
+    """Thread CPU per 400 Hz cycle of each GCS cycle hook, averaged over all cycles: the
+    every-cycle ones (`GcsEndpoint.on_each_cycle`: the app's refresh with the recording tap)
+    and the scheduled ones (`on_due` / `on_change`: streams, heartbeat, missions, modes, home,
+    ...; they run only on the cycles they are due or woken) in the fcu's whole runtime on a
+    GUIDED hover with recording on, the sim in process (`_InProcessSim`); min over 6 blocks of
+    2 s of sim time. The figures include the timing wrapper (two `thread_time` calls, ~0.3-0.5
+    µs per call of a hook)."""
     from fcu.app import FcuConfig, build_fcu
     from fcu.core import CopterMode
 
@@ -566,15 +568,16 @@ def test_fcu_per_cycle_gcs_hooks_cpu_in_process(tmp_path):
 
         def run_hook(frame):
             t0 = time.thread_time()
-            hook(frame)
+            due = hook(frame)  # a scheduled hook's next due time: passed on
             spent[name] += time.thread_time() - t0
+            return due
 
         return run_hook
 
-    wrapped = {id(h): timed(h) for h in gcs._cycle_hooks}
+    wrapped = {id(entry[1]): timed(entry[1]) for entry in gcs._hooks}
     gcs._cycle_hooks[:] = [wrapped[id(h)] for h in gcs._cycle_hooks]
     for entry in gcs._hooks:
-        entry[1] = wrapped.get(id(entry[1]), entry[1])
+        entry[1] = wrapped[id(entry[1])]
 
     def run(cycles: int, until=lambda: False) -> None:
         end, passes = runtime.cycles + cycles, 0
@@ -602,7 +605,7 @@ def test_fcu_per_cycle_gcs_hooks_cpu_in_process(tmp_path):
         n = runtime.cycles - c0
         for name, s in spent.items():
             best[name] = min(best.get(name, math.inf), s / n * 1e6)
-    print("\nper-cycle GCS hooks, recording on, GUIDED hover (µs CPU per cycle, min of 6 blocks):")
+    print("\nGCS cycle hooks, recording on, GUIDED hover (µs CPU per cycle, min of 6 blocks):")
     for name, us in best.items():
         print(f"  {name:<40}{us:6.2f}")
     print(f"  {'all':<40}{sum(best.values()):6.2f}")
@@ -612,7 +615,7 @@ def test_fcu_per_cycle_gcs_hooks_cpu_in_process(tmp_path):
     for link in runtime.gcs.links:
         link.close()
     recorder.close()
-    assert len(best) >= 4 and all(us > 0 for us in best.values())
+    assert len(best) >= 5 and best["StreamsProtocol._on_cycle"] > 0
 
 
 def _sim_cpu_split_s(pid: int) -> tuple[float, float]:

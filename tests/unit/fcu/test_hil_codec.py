@@ -261,6 +261,108 @@ def test_a_clean_step_is_decoded_without_pymavlink_and_a_bad_crc_goes_to_it():
     assert lean.link.counters.rx_frames == len(frames) - 1
 
 
+class _ChunkSocket:
+    """Stands in for the sim socket: each `recv_into` hands over one queued chunk (the
+    blocking receive's one read), nothing queued is a timed-out receive."""
+
+    def __init__(self) -> None:
+        self.chunks: list[bytes] = []
+
+    def recv_into(self, view, nbytes: int = 0, flags: int = 0) -> int:
+        if not self.chunks:
+            raise BlockingIOError
+        chunk = self.chunks.pop(0)
+        view[: len(chunk)] = chunk
+        return len(chunk)
+
+
+class _LeanAwait(_Lean):
+    """The lockstep loop's receive path: `await_frame` (its short path for a receive that holds
+    exactly one HIL_SENSOR) over a socket that gives one chunk per read."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.sock = _ChunkSocket()
+        self.link._sock = self.sock  # type: ignore[assignment]
+        self.walks = 0
+        next_frame = self.link.next_frame
+
+        def counted(dec, on_other):
+            self.walks += 1
+            return next_frame(dec, on_other)
+
+        self.link.next_frame = counted  # type: ignore[method-assign]
+
+    def feed(self, chunk: bytes) -> None:
+        self.sock.chunks.append(chunk)
+        for _ in range(len(chunk)):  # at most a frame per byte: whole chunks leave nothing
+            if not (self.sock.chunks or self.link._start != self.link._end):
+                break
+            frame = self.link.await_frame(self.dec, self._other)
+            if frame is not None:
+                self.events.append(("frame", _bits(frame), _decoder_state(self.dec)))
+
+
+def _sensor_frames(rng: np.random.Generator, mav) -> list[bytes]:
+    """HIL_SENSOR frames of every trimmed payload length: flags of 1..4 bytes (61..64), the id
+    byte set (65), zero tails cutting into the floats (< 61), non-finite values (rejected)."""
+    out = []
+    for i in range(120):
+        values = [float(rng.normal(0.0, 50.0)) for _ in range(13)]
+        if i % 7 == 3:
+            values[int(rng.integers(0, 6))] = NAN  # a rejected IMU sample
+        if i % 11 == 5:
+            values[9] = math.inf  # a rejected baro sample
+        flags = int(rng.choice([0x3F, 0x1FF, 0x1FFF, 0x10000, 1 << 24, 1 << 31, 0]))
+        sensor_id = int(i % 9 == 0)
+        if i % 13 == 6:
+            values[-3:] = [0.0, 0.0, 0.0]
+            flags, sensor_id = 0, 0  # trimmed into the floats
+        msg = mavlink2.MAVLink_hil_sensor_message(2500 * (i + 1), *values, flags, sensor_id)
+        out.append(msg.pack(mav))
+        mav.seq = (mav.seq + 1) % 256
+    return out
+
+
+def test_await_frame_gives_what_pymavlink_gives_one_sensor_frame_per_receive_or_more():
+    rng = np.random.default_rng(12)
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=51)
+    chunks = []
+    for i, sensor in enumerate(_sensor_frames(rng, mav)):
+        if i % 10 == 0:  # a whole step (GPS, truth, ...) now and then, the first one included
+            chunks.append(b"".join(_sim_frames(rng, mav)))
+        if i % 17 == 8:
+            bad = bytearray(sensor)
+            bad[-2] ^= 0x11  # a bad CRC: pymavlink's
+            sensor = bytes(bad)
+        if i % 5 == 2:  # what the in-place reads take: full-length ESC rpm, names near "TRUTH"
+            rpm = [int(v) for v in rng.integers(0, 65536, 4)]
+            name = [b"TRUTH", b"TRUTHS", b"TRUT", b"TRUTH\x00ab", b"XTRUTH"][i % 25 // 5]
+            extra = [
+                mavlink2.MAVLink_esc_telemetry_1_to_4_message(
+                    [1, 2, 3, 4], [5, 6, 7, 8], [9, 9, 9, 9], rpm, [1, 1, 1, 1], [30] * 4
+                ),
+                mavlink2.MAVLink_debug_float_array_message(
+                    2500 * i, name, 1, [float(v) for v in rng.normal(0, 1, 58)]
+                ),
+            ]
+            for msg in extra:
+                chunks.append(msg.pack(mav))
+                mav.seq = (mav.seq + 1) % 256
+        chunks.append(sensor)
+    lengths = {c[1] for c in chunks if c[0] == 0xFD and c[7] == 107 and len(c) == c[1] + 12}
+    assert {61, 62, 63, 64, 65} <= lengths and min(lengths) < 60
+    lean, ref = _LeanAwait(), _Reference()
+    for chunk in chunks:
+        lean.feed(chunk)
+        ref.feed(chunk)
+    _same(lean, ref)
+    frames = sum(1 for e in ref.events if e[0] == "frame")
+    assert frames > 100 and ref.dec.counters.rejected > 10 and ref.link.counters.rx_bad > 0
+    assert lean.walks < len(chunks) // 2  # most receives took the short path
+    assert ref.dec.counters.other >= 8  # arrays of other names, told apart in place
+
+
 def test_a_partial_frame_waits_in_the_buffer_for_its_rest():
     mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=51)
     frames = _sim_frames(np.random.default_rng(8), mav)

@@ -484,6 +484,49 @@ def test_scheduled_hooks_run_only_when_due_in_registration_order():
     assert [t for kind, t in calls if kind == "due"] == [30_000]
 
 
+class _Core:
+    """What `GcsEndpoint.on_change` watches on the control core: a change counter and home."""
+
+    def __init__(self) -> None:
+        self.changes = 0
+        self.home: object = None
+
+
+def test_change_hooks_run_on_the_cycle_the_core_changed_and_when_due_only():
+    from fcu.link.gcs import GcsEndpoint
+
+    gcs, core = GcsEndpoint([], sysid=1), _Core()
+    calls: list[tuple[str, int]] = []
+    gcs.on_each_cycle(lambda f: calls.append(("every", f.time_us)))
+    gcs.on_change(lambda f: calls.append(("change", f.time_us)), core)  # None: when woken
+    # due every 10 ms of its own, and woken on changes in between
+    gcs.on_change(lambda f: calls.append(("timed", f.time_us)) or f.time_us + 10_000, core)
+    for t in range(0, 30_000, FRAME_US):
+        if t == 5_000:
+            core.changes += 1  # a mode change, say (the core counts it in `step`)
+        if t == 12_500:
+            core.home = object()  # a new home: another object
+        if t == 17_500:
+            core.home = core.home  # the same object: nothing to look at
+        gcs.on_cycle(frame_at(t))
+    assert [t for kind, t in calls if kind == "change"] == [0, 5_000, 12_500]
+    assert [t for kind, t in calls if kind == "timed"] == [0, 5_000, 12_500, 22_500]
+    assert [t for kind, t in calls if kind == "every"] == list(range(0, 30_000, FRAME_US))
+    assert gcs.time_us == 27_500
+    with pytest.raises(ValueError):
+        gcs.on_change(lambda f: None, _Core())  # one endpoint watches one core
+
+
+def test_change_hooks_of_a_core_without_a_change_counter_run_every_cycle():
+    from fcu.link.gcs import GcsEndpoint
+
+    gcs, calls = GcsEndpoint([], sysid=1), []
+    gcs.on_change(lambda f: calls.append(f.time_us), object())
+    for t in range(0, 10_000, FRAME_US):
+        gcs.on_cycle(frame_at(t))
+    assert calls == list(range(0, 10_000, FRAME_US))
+
+
 def test_streams_keep_their_rates_with_cycles_skipped_between_sends(fcu):
     streams = fcu.runtime.protocols["streams"]
     streams.streams_of(fcu.link).set_rate("ATTITUDE", 20.0)  # wakes the scheduled stream hook

@@ -72,7 +72,8 @@ class RecordingTap:
     25x real time): with a `FlightRecorder` it is the recorder's own `frame_writer` (a dict
     lookup, a header pack and a list append, ~0.5 µs), otherwise one call into `mavlink`.
     `cycle` runs every control cycle and does its work at the rates of the records only:
-    truth when the sim sent one (100 Hz), internals every `INTERNALS_PERIOD_US` of sim time.
+    truth when the sim sent one (100 Hz), internals every `INTERNALS_PERIOD_US` of sim time,
+    the recorder's `tick` (shipping, when due) every `TICK_EVERY_CYCLES` cycles.
 
     A `FlightRecorder` builds /sim/truth itself from the HIL link's frames, which it records
     anyway (`truth_from_link`: the sim's TRUTH array and HIL_STATE_QUATERNION); then `cycle`
@@ -81,6 +82,11 @@ class RecordingTap:
     truth and per-topic internals from here as before.
     """
 
+    #: the recorder's shipping clock is read every this many control cycles (`tick` reads the
+    #: wall clock): 8 cycles are 20 ms of sim time, under 1 ms of wall time at 25x real time,
+    #: against a 50 ms ship interval
+    TICK_EVERY_CYCLES = 8
+
     def __init__(self, recorder, runtime_time, hil_link: str = "hil") -> None:
         from fcu.link.hil import TRUTH_ARRAY_NAME, TRUTH_GROUPS  # the truth array layout
 
@@ -88,6 +94,7 @@ class RecordingTap:
         self._mavlink = recorder.mavlink
         self._now_us = runtime_time
         self._next_internals_us = 0
+        self._ticks_left = 1  # control cycles to the next `tick` (the first cycle ticks)
         self._truth_origin: tuple[float, float, float] | None = None
         self.errors = 0
         self.last_error = ""
@@ -138,53 +145,70 @@ class RecordingTap:
             self._failed(exc)
 
     def cycle(self, frame: SensorFrame, autopilot, esc_rpm, truth_array=None) -> None:
+        """Once per control cycle: ship what is queued when due (the clock is read every
+        `TICK_EVERY_CYCLES` cycles only), truth when the sim sent one, internals every
+        `INTERNALS_PERIOD_US` of sim time. Most cycles do only the two comparisons."""
         t = frame.time_us
-        truth = frame.truth
         try:
-            if self._tick is not None:
-                self._tick()  # ships the frames `frame_writer` queued, when due
-            if truth is not None and self._truth_origin is None:
-                self._truth_origin = (truth.lat_deg, truth.lon_deg, truth.alt_amsl_m)
-                self.recorder.set_home(*self._truth_origin)
-            if truth_array is not None:
-                # The sim's full truth (forces, moments, rotor speeds) when it sends it; the
-                # recorder may take it from the HIL frames itself.
-                if not self._truth_by_recorder:
-                    values = self._truth_values(truth_array[1])
-                    if truth is not None:
-                        values.update(lat_deg=truth.lat_deg, lon_deg=truth.lon_deg,
-                                      alt_amsl_m=truth.alt_amsl_m)  # fmt: skip
-                    self.recorder.truth(truth_array[0], values)
-            elif truth is not None:
-                lat0, lon0, alt0 = self._truth_origin
-                n, e = lla_to_ne_m(truth.lat_deg, truth.lon_deg, lat0, lon0)
-                values = {
-                    "pos_ned_m": (n, e, alt0 - truth.alt_amsl_m),
-                    "vel_ned_m_s": truth.vel_ned_m_s,
-                    "q_wxyz": truth.q_wxyz,
-                    "omega_frd_rad_s": truth.omega_frd_rad_s,
-                    "accel_frd_m_s2": truth.accel_frd_m_s2,
-                    "lat_deg": truth.lat_deg,
-                    "lon_deg": truth.lon_deg,
-                    "alt_amsl_m": truth.alt_amsl_m,
-                }
-                if esc_rpm is not None:
-                    values["motor_omega_rad_s"] = tuple(r * math.pi / 30.0 for r in esc_rpm)
-                self.recorder.truth(t, values)
+            ticks_left = self._ticks_left - 1
+            if ticks_left <= 0:
+                ticks_left = self.TICK_EVERY_CYCLES
+                if self._tick is not None:
+                    self._tick()  # ships the frames `frame_writer` queued, when due
+            self._ticks_left = ticks_left
+            if truth_array is not None or frame.truth is not None:
+                self._record_truth(frame, esc_rpm, truth_array)
             if t >= self._next_internals_us:
                 self._next_internals_us = t + INTERNALS_PERIOD_US
-                if self._internals is not None:
-                    # plain dicts: the same JSON as internals()' records, ~3x cheaper to encode
-                    self._internals(t, autopilot.internals_plain())
-                    return
-                topics = _internals_topics(autopilot.internals())
-                if self._controllers is not None:
-                    self._controllers(t, topics)
-                else:
-                    for name, values in topics.items():
-                        self.recorder.controller(t, name, values)
+                self._record_internals(t, autopilot)
         except Exception as exc:
             self._failed(exc)
+
+    def _record_truth(self, frame: SensorFrame, esc_rpm, truth_array) -> None:
+        """Home at the first truth sample; /sim/truth unless the recorder builds it itself."""
+        truth = frame.truth
+        if truth is not None and self._truth_origin is None:
+            self._truth_origin = (truth.lat_deg, truth.lon_deg, truth.alt_amsl_m)
+            self.recorder.set_home(*self._truth_origin)
+        if truth_array is not None:
+            # The sim's full truth (forces, moments, rotor speeds) when it sends it; the
+            # recorder may take it from the HIL frames itself.
+            if not self._truth_by_recorder:
+                values = self._truth_values(truth_array[1])
+                if truth is not None:
+                    values.update(lat_deg=truth.lat_deg, lon_deg=truth.lon_deg,
+                                  alt_amsl_m=truth.alt_amsl_m)  # fmt: skip
+                self.recorder.truth(truth_array[0], values)
+        elif truth is not None:
+            lat0, lon0, alt0 = self._truth_origin
+            n, e = lla_to_ne_m(truth.lat_deg, truth.lon_deg, lat0, lon0)
+            values = {
+                "pos_ned_m": (n, e, alt0 - truth.alt_amsl_m),
+                "vel_ned_m_s": truth.vel_ned_m_s,
+                "q_wxyz": truth.q_wxyz,
+                "omega_frd_rad_s": truth.omega_frd_rad_s,
+                "accel_frd_m_s2": truth.accel_frd_m_s2,
+                "lat_deg": truth.lat_deg,
+                "lon_deg": truth.lon_deg,
+                "alt_amsl_m": truth.alt_amsl_m,
+            }
+            if esc_rpm is not None:
+                values["motor_omega_rad_s"] = tuple(r * math.pi / 30.0 for r in esc_rpm)
+            self.recorder.truth(frame.time_us, values)
+
+    def _record_internals(self, t: int, autopilot) -> None:
+        """One internals snapshot at sim time `t` (us): one JSON object for a recorder that
+        splits it (`internals`), else one record per /fcu/<topic>."""
+        if self._internals is not None:
+            # plain dicts: the same JSON as internals()' records, ~3x cheaper to encode
+            self._internals(t, autopilot.internals_plain())
+            return
+        topics = _internals_topics(autopilot.internals())
+        if self._controllers is not None:
+            self._controllers(t, topics)
+        else:
+            for name, values in topics.items():
+                self.recorder.controller(t, name, values)
 
 
 def _internals_topics(internals: dict) -> dict[str, object]:

@@ -93,11 +93,15 @@ _LEN = struct.Struct("<I")
 _REPLY_TIMEOUT_S = 30.0
 _PIPE_BYTES = 1 << 20  # asked of the kernel for the worker pipe (Linux F_SETPIPE_SZ)
 _F_SETPIPE_SZ = 1031
+_IOV_BUFFERS = 64  # most buffers one writev takes (Linux IOV_MAX is 1024)
 BACKLOG_LIMIT_BYTES = 16 << 20  # unsent bytes beyond which truth/controller/... are dropped
 #: Operations the recording process may drop when the worker is far behind, by name.
 SHEDDABLE = {OP_TRUTH: "truth", OP_CONTROLLER: "controller", OP_CONTROLLERS: "controller",
              OP_INTERNALS: "internals", OP_GESTURE: "gesture", OP_IMAGE: "image"}  # fmt: skip
 _JSON_OPTS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
+# orjson with no options: refuses what only the options allow (numpy, non-str keys), and
+# writes everything else byte for byte as with them
+_dumps = orjson.dumps
 _pack_header = FRAME_HEADER.pack
 _monotonic = time.monotonic
 _MAX_FRAME_BYTES = (1 << 16) - 1  # the header's length field (MAVLink frames are <= 280 B)
@@ -443,7 +447,13 @@ class FlightRecorder:
         the worker re-encodes each topic (exactly: orjson round-trips floats)."""
         if type(values) is not dict and not isinstance(values, Mapping):
             raise TypeError(f"internals must be a mapping, got {type(values).__name__}")
-        self._put((OP_INTERNALS, _check_time(time_us), _mapping(values, "internals")))
+        try:  # plain data (the fcu's `internals_plain`): orjson without options, ~40 % faster
+            blob = _dumps(values)
+        except TypeError:  # numpy, non-str keys, ...: the options (same bytes where both work)
+            blob = _mapping(values, "internals")
+        if type(time_us) is not int or time_us < 0:
+            time_us = _check_time(time_us)
+        self._put((OP_INTERNALS, time_us, blob))
 
     def truth_from_link(
         self, link: str, groups: Any, array_name: str = "TRUTH", direction: str = "rx"
@@ -684,21 +694,23 @@ class FlightRecorder:
         return proc
 
     def _frame(self, ops: list[tuple]) -> None:
+        # the length prefix and the pickle go as two buffers of one `writev`: no joined copy
         blob = pickle.dumps(ops, protocol=pickle.HIGHEST_PROTOCOL)
-        frame = _LEN.pack(len(blob)) + blob
-        self._out.append(frame)
-        self._out_bytes += len(frame)
+        self._out.append(_LEN.pack(len(blob)))
+        self._out.append(blob)
+        self._out_bytes += _LEN.size + len(blob)
 
     def _write_some(self) -> bool:
         """Write what the pipe takes without blocking; True when nothing is left unsent.
-        Unsent frames are a queue of buffers, so a large backlog costs no copying per write."""
+        Unsent frames are a queue of buffers, so a large backlog costs no copying per write;
+        one `writev` takes up to `_IOV_BUFFERS` of them (a batch is two: length and pickle)."""
         assert self._proc is not None and self._proc.stdin is not None
         out = self._out
         fd = self._proc.stdin.fileno()
         while out:
-            head = out[0]
             try:
-                n = os.write(fd, head)
+                n = os.writev(fd, out if len(out) <= _IOV_BUFFERS else
+                              list(itertools.islice(out, _IOV_BUFFERS)))  # fmt: skip
             except BlockingIOError:
                 return False
             except InterruptedError:
@@ -708,10 +720,14 @@ class FlightRecorder:
                     return False
                 raise RecorderError(f"recorder worker exited (code {self._proc.poll()})") from exc
             self._out_bytes -= n
-            if n == len(head):
-                out.popleft()
-            else:
-                out[0] = memoryview(head)[n:]
+            while n:
+                head = out[0]
+                if n >= len(head):
+                    n -= len(head)
+                    out.popleft()
+                else:
+                    out[0] = memoryview(head)[n:]
+                    n = 0
         return True
 
     def _write_all(self, timeout_s: float = _REPLY_TIMEOUT_S) -> None:

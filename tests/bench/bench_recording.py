@@ -20,6 +20,7 @@ sets the number of A/B pairs (default 3).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import socket
 import statistics
@@ -324,3 +325,141 @@ def test_stack_recording_cost_interleaved_pairs(tmp_path):
           f"fcu CPU per sim s on/off {cpu:.3f} (+{100 * (cpu - 1):.1f} %), main thread "
           f"{main:.3f} (+{100 * (main - 1):.1f} %)  (issue 6 target <= 10 %)")  # fmt: skip
     assert all(r > 0 for r in rtf_ratios)
+
+
+# -- (c) in process, by part -------------------------------------------------------------------
+# A stand-in worker that reads and unpickles the batches and answers flushes but writes nothing:
+# the recording process's side of recording without the worker's CPU on the other core.
+_DISCARDING_WORKER = r"""
+import os, pickle, struct, sys
+L, buf, first = struct.Struct("<I"), bytearray(), True
+reply = pickle.dumps({"messages": {}, "total_messages": 0, "decode_errors": 0, "bytes": 0})
+while chunk := os.read(0, 1 << 20):
+    buf += chunk
+    while len(buf) >= 4 and len(buf) >= 4 + L.unpack_from(buf)[0]:
+        n = L.unpack_from(buf)[0]
+        ops, buf[:] = buf[4:4 + n], buf[4 + n:]
+        if first:
+            first = False
+        elif any(op[0] in (8, 9) for op in pickle.loads(ops)):  # OP_FLUSH, OP_STATS
+            os.write(1, L.pack(len(reply)) + reply)
+os.write(1, L.pack(len(reply)) + reply)
+"""
+
+
+def _discarding_worker(config):
+    import fcntl
+    import pickle
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", _DISCARDING_WORKER], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE)  # fmt: skip
+    blob = pickle.dumps(config)
+    proc.stdin.write(len(blob).to_bytes(4, "little") + blob)
+    proc.stdin.flush()
+    fcntl.fcntl(proc.stdin.fileno(), 1031, 1 << 20)  # F_SETPIPE_SZ, as the recorder asks
+    os.set_blocking(proc.stdin.fileno(), False)
+    return proc
+
+
+def _no_op_tap(link: str, direction: str, peer: str, raw: bytes) -> None:
+    """A frame tap that records nothing."""
+
+
+def test_fcu_recording_cost_by_part_in_process(tmp_path, monkeypatch):
+    """Where recording's cost in the fcu's flight loop is: the fcu's whole runtime on a GUIDED
+    hover with the sim in process (bench_hil's `_InProcessSim`), this process pinned to CPU 0
+    and each recorder worker to CPU 1, as the launcher pins them. Several runtimes side by side,
+    blocks of 1 s of sim time run in shuffled order: thread CPU per 400 Hz cycle (sim excluded)
+    of each, minus that of the runtime without recording in the same round (median over the
+    rounds, and its quartiles). Parts: everything; a worker that reads and discards (no worker
+    CPU on the sibling core); frame taps that do nothing (what the links pay to tap: a call and
+    a copy per frame); no frame taps (links without tap: nothing for the worker either); no
+    internals snapshot. Each recording block ends by shipping what it queued and waiting for
+    the worker (outside the timing), so no block pays for another's. Rounds:
+    QUADSITL_BENCH_ROUNDS (default 60)."""
+    import random
+
+    from fcu.app import FcuConfig, build_fcu
+    from fcu.core import CopterMode
+    from tests.bench.bench_hil import _attach_in_process_sim, _free_udp_port
+
+    rounds = int(os.environ.get("QUADSITL_BENCH_ROUNDS", "60"))
+    parts = ("off", "all", "discarding worker", "no-op frame taps", "no frame taps",
+             "no internals")  # fmt: skip
+    with contextlib.suppress(OSError):
+        os.sched_setaffinity(0, {0})
+    setups = {}
+    for i, part in enumerate(parts):
+        sinks = [_free_udp_port() for _ in range(2)]
+        cfg = FcuConfig(sim=("127.0.0.1", 9), outs=[s.getsockname()[:2] for s in sinks],
+                        tcp_port=None, params_path=tmp_path / f"fcu{i}.parm",
+                        record_path=None if part == "off" else tmp_path / f"{i}.mcap")  # fmt: skip
+        with monkeypatch.context() as m:
+            if part == "discarding worker":
+                m.setattr(FlightRecorder, "_start_worker", staticmethod(_discarding_worker))
+            runtime, recorder = build_fcu(cfg)
+        if recorder is not None:
+            with contextlib.suppress(OSError):
+                os.sched_setaffinity(recorder._proc.pid, {1})
+        tap = runtime.protocols["recording"]
+        if part in ("no frame taps", "no-op frame taps"):
+            for link in [runtime.hil, *runtime.gcs.links]:
+                link.tap = None if part == "no frame taps" else _no_op_tap
+        if part == "no internals":
+            tap._next_internals_us = 1 << 62
+        setups[part] = (runtime, recorder, _attach_in_process_sim(runtime), sinks)
+
+    def run(runtime, sinks, cycles: int, until=lambda: False) -> None:
+        end, passes = runtime.cycles + cycles, 0
+        while runtime.cycles < end and not until():
+            runtime.run_once()
+            passes += 1
+            if passes % 10 == 0:
+                for s in sinks:
+                    with contextlib.suppress(BlockingIOError):
+                        while True:
+                            s.recv(65536, socket.MSG_DONTWAIT)
+
+    for runtime, _rec, _sim, sinks in setups.values():
+        ap = runtime.autopilot
+        armable = lambda ap=ap: not ap.prearm_failures() and ap.status.health.horiz_pos_ok  # noqa: E731
+        run(runtime, sinks, 400 * 60, armable)
+        assert (ap.set_mode(CopterMode.GUIDED), ap.arm(), ap.takeoff(10.0)) == (0, 0, 0)
+        run(runtime, sinks, 400 * 6)
+    per_cycle_us: dict[str, list[float]] = {part: [] for part in parts}
+    order = list(parts)
+    shuffle = random.Random(0).shuffle
+    for _ in range(rounds):
+        shuffle(order)
+        for part in order:
+            runtime, recorder, sim, sinks = setups[part]
+            sim.sim_s = 0.0
+            c0, t0 = runtime.cycles, time.thread_time()
+            run(runtime, sinks, LOOP_HZ)
+            if recorder is not None:
+                with recorder._lock:  # what this block queued, shipped inside its timing
+                    recorder._pump(time.monotonic())
+            cpu_s = time.thread_time() - t0 - sim.sim_s
+            per_cycle_us[part].append(cpu_s / (runtime.cycles - c0) * 1e6)
+            if recorder is not None:
+                recorder.flush()  # the worker done before the next block (outside the timing)
+    off = per_cycle_us["off"]
+    print(f"\nfcu flight loop, GUIDED hover, recording cost by part (thread CPU us per 400 Hz "
+          f"cycle, sim excluded; {rounds} rounds of 1 s sim time, shuffled): without recording "
+          f"{statistics.median(off):.1f} (min {min(off):.1f})")  # fmt: skip
+    for part in parts[1:]:
+        d = [a - b for a, b in zip(per_cycle_us[part], off, strict=True)]
+        q1, _q2, q3 = statistics.quantiles(d, n=4)
+        print(f"  {part:<20} +{statistics.median(d):5.1f} us/cycle  (quartiles {q1:+.1f} .. "
+              f"{q3:+.1f})")  # fmt: skip
+    for runtime, recorder, sim, sinks in setups.values():
+        if recorder is not None:
+            recorder.close()
+        sim.close()
+        for s in sinks:
+            s.close()
+        for link in runtime.gcs.links:
+            link.close()
+    assert all(v > 0 for v in off)

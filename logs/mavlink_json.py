@@ -14,8 +14,10 @@ comes out as null, whatever the frame holds (`REDACTED_FIELDS`).
 from __future__ import annotations
 
 import math
+import struct
 from typing import Any
 
+import orjson
 from fastcrc.crc16 import mcrf4xx
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -136,11 +138,12 @@ class _Layout:
     type (no loop over the fields, no branch per field kind): the worker decodes every frame
     of a flight, so this is its hottest Python (bench_logs: lean vs pymavlink)."""
 
-    __slots__ = ("crc_extra", "fields", "fields_of", "name", "size", "unpack")
+    __slots__ = ("crc_extra", "fields", "fields_of", "name", "size", "unpack", "unpack_format")
 
-    def __init__(self, cls: type) -> None:
+    def __init__(self, cls: type, *, dict_function: bool = True) -> None:
         self.name = cls.msgname
         self.unpack = cls.unpacker.unpack
+        self.unpack_format = cls.unpacker.format
         self.size = cls.unpacker.size
         self.crc_extra = bytes((cls.crc_extra,))
         fields = []
@@ -159,12 +162,13 @@ class _Layout:
                 kind = _REALS if real else _INTS
             fields.append((fname, at, length, kind))
         self.fields = tuple(fields)
-        self.fields_of = _fields_function(cls.id, self.fields)
+        # `FrameJson` needs only the table (one compile per type saved)
+        self.fields_of = _fields_function(cls.id, self.fields) if dict_function else None
 
     @classmethod
-    def build(cls, msgid: int) -> _Layout | None:
+    def build(cls, msgid: int, *, dict_function: bool = True) -> _Layout | None:
         msg_cls = mavlink.mavlink_map.get(msgid)
-        return None if msg_cls is None else cls(msg_cls)
+        return None if msg_cls is None else cls(msg_cls, dict_function=dict_function)
 
 
 def _field_expression(at: int, length: int, kind: int) -> str:
@@ -195,6 +199,106 @@ def _fields_function(msgid: int, fields: tuple[tuple[str, int, int, int], ...]):
     return namespace["fields_of"]
 
 
+class FrameJson:
+    """One message type's lean path from a frame straight to the recorder's decoded JSON.
+
+    `values(raw)` validates a MAVLink 2 frame of this type (magic, flags, length, CRC) and
+    unpacks it with one `struct` call into ``(seq, sysid, compid, *fields)``, the fields in
+    wire order as pymavlink's unpacker yields them (`VALUES_HEAD` header items first); it
+    returns None for anything `FrameDecoder._decode_lean` leaves to pymavlink.
+    `json(values, link, direction)` encodes them with orjson in one generated dict display:
+    exactly ``orjson.dumps(fields)`` of `FrameDecoder.decode`'s dict with ``link`` and
+    ``direction`` added to its header (orjson writes a non-finite float as null, which is what
+    the decoder's None gives, and a tuple slice as the list it builds), so the bytes are the
+    same (tests/unit/logs/test_mavlink_json.py, over every message type) for about half the
+    CPU: the recorder's worker encodes every frame of a flight (bench_logs).
+    `encode(raw, link, direction)` is ``json(values(raw), ...)`` in one call (None where
+    `values` gives None).
+    """
+
+    __slots__ = ("encode", "json", "msgid", "name", "values")
+
+    def __init__(self, layout: _Layout, msgid: int) -> None:
+        self.msgid = msgid
+        self.name = layout.name
+        self.values, self.json, self.encode = _lean_functions(layout, msgid)
+
+    @classmethod
+    def build(cls, msgid: int) -> FrameJson | None:
+        """The lean path of message id `msgid`; None when the dialect lacks it."""
+        layout = _Layout.build(msgid, dict_function=False)
+        return None if layout is None else cls(layout, msgid)
+
+
+#: Items of a `FrameJson.values` tuple before the message's own fields: seq, sysid, compid.
+VALUES_HEAD = 3
+_JSON_OPTS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS  # as logs.sink.dumps
+_ZEROS = tuple(bytes(n) for n in range(256))
+
+
+def _lean_functions(layout: _Layout, msgid: int):
+    """`FrameJson`'s (values, json, encode) of one message type, compiled from its field table
+    like `_fields_function`.
+
+    values: the checks of `FrameDecoder._decode_lean`, then one unpack of header bytes 4..6
+    (seq, sysid, compid) and the payload (zero-padded when MAVLink 2 trimmed it, cut to the
+    known size when it has extensions this dialect lacks). json: the decoded dict display,
+    each field taken from that tuple (offset `VALUES_HEAD`), encoded by orjson. encode: the
+    two in one call (the worker's path for every frame that feeds no truth)."""
+
+    def expression(at: int, length: int, kind: int) -> str:
+        at += VALUES_HEAD
+        if kind in (_SCALAR, _REAL):  # a non-finite float: orjson writes null
+            return f"t[{at}]"
+        if kind == _TEXT:
+            return f"t[{at}].split(b'\\x00', 1)[0].decode('ascii', 'replace')"
+        if kind in (_INTS, _REALS):  # a tuple slice: a JSON array, as the decoder's list
+            return f"t[{at}:{at + length}]"
+        return "None"  # redacted
+
+    header = (
+        "'header': {'sysid': t[1], 'compid': t[2], 'seq': t[0], "
+        f"'msgid': {int(msgid)}, 'link': link, 'direction': direction}}"
+    )
+    items = [header] + [
+        f"{name!r}: {expression(at, n, kind)}" for name, at, n, kind in layout.fields
+    ]
+    display = "dumps({" + ", ".join(items) + "}, option=OPTS)"
+    size = layout.size
+    checks = f"""    n = len(raw)
+    if n < 12 or raw[0] != {_MAGIC_V2}:
+        return None
+    flags = raw[2]
+    mlen = raw[1]
+    end = {_HEADER_V2} + mlen
+    if n != end + ({_SIGNATURE_LEN + 2} if flags else 2) or flags & ~{_IFLAG_SIGNED}:
+        return None
+    if crc(EXTRA, crc(raw[1:end])) != raw[end] | raw[end + 1] << 8:
+        return None
+    if mlen >= {size}:
+        t = unpack_from(raw)
+    else:
+        t = unpack(raw[:end] + zeros[{size} - mlen])
+"""
+    source = (
+        f"def values(raw):\n{checks}    return t\n\n"
+        f"def json(t, link, direction):\n    return {display}\n\n"
+        f"def encode(raw, link, direction):\n{checks}    return {display}\n"
+    )
+    whole = struct.Struct("<4xBBB3x" + layout.unpack_format.lstrip("<"))
+    namespace: dict[str, Any] = {
+        "dumps": orjson.dumps,
+        "OPTS": _JSON_OPTS,
+        "EXTRA": layout.crc_extra,
+        "crc": mcrf4xx,
+        "unpack": whole.unpack,
+        "unpack_from": whole.unpack_from,
+        "zeros": _ZEROS,
+    }
+    exec(compile(source, f"<mavlink_json lean {msgid}>", "exec"), namespace)
+    return namespace["values"], namespace["json"], namespace["encode"]
+
+
 def _field_schema(ctype: str, length: int) -> dict[str, Any]:
     if ctype == "char":
         return {"type": "string"}
@@ -210,6 +314,14 @@ def _field_schema(ctype: str, length: int) -> dict[str, Any]:
 def has_message_schema(name: str) -> bool:
     """True when the dialect defines `name` (the decoder yields UNKNOWN_<id> otherwise)."""
     return name in _CLASSES_BY_NAME
+
+
+def has_message_id(msgid: bytes | int) -> bool:
+    """True when the dialect defines message id `msgid` (an int, or a MAVLink 2 frame's three
+    little-endian id bytes)."""
+    if isinstance(msgid, bytes | bytearray):
+        msgid = int.from_bytes(msgid, "little")
+    return msgid in mavlink.mavlink_map
 
 
 def message_schema(name: str) -> dict[str, Any]:

@@ -10,7 +10,11 @@ MAVLink frames arrive in batches (`OP_FRAMES`: packed `FRAME_HEADER` records on 
 by `OP_CHANNEL`), and every message goes into the open chunk through `MessageAppender`, so the
 per-message cost here is decoding and JSON, not record bookkeeping; it also closes the chunks,
 compressed at zstd level `ZSTD_LEVEL` (bench_recording prints the worker's CPU per sim second
-of the stack).
+of the stack). Each MAVLink 2 frame of a known type is checked, unpacked and encoded to its
+decoded JSON in one call of its type's `logs.mavlink_json.FrameJson` (the same bytes as the
+pymavlink-backed `FrameDecoder` dict through orjson: tests/unit/logs/test_sink_lean.py), the
+truth link's HIL frames feed `TruthFromFrames` from that same unpack, and the Foxglove truth
+messages are filled into JSON templates.
 """
 
 from __future__ import annotations
@@ -34,8 +38,15 @@ from mcap.writer import CompressionType, IndexType, Writer
 
 from logs import foxglove_schemas as fox
 from logs import frames
-from logs.mavlink_json import FrameDecodeError, FrameDecoder, has_message_schema, message_schema
-from logs.truth_frames import TruthFromFrames
+from logs.mavlink_json import (
+    FrameDecodeError,
+    FrameDecoder,
+    FrameJson,
+    has_message_id,
+    has_message_schema,
+    message_schema,
+)
+from logs.truth_frames import TRUTH_MSG_IDS, TruthFromFrames
 
 # Operation codes (first element of every operation tuple).
 OP_MAVLINK = 0  # (OP, time_us, link, direction, peer, raw)
@@ -131,6 +142,8 @@ _MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # MCAP Message record: opcode, length,
 _OPCODE_MESSAGE = 0x05
 _MESSAGE_FIELDS_BYTES = 22  # channel id u16, sequence u32, log time u64, publish time u64
 _pack_message_head = _MESSAGE_HEAD.pack
+_MAGIC_V2 = 0xFD  # MAVLink 2 start byte
+_UNKNOWN_TYPE = ()  # RecordingSink._frame_kinds: a message id the dialect lacks (falsy)
 
 
 class _MessageIndex(MessageIndex):
@@ -164,7 +177,6 @@ class MessageAppender:
         self._writer = writer
         self.fast = False
         self._pending: dict[int, list[tuple[int, int]]] = {}  # cid -> index entries not synced
-        self._t0 = self._t1 = 0  # log time bounds of the pending messages
         if fast:
             try:
                 self._stats = writer._Writer__statistics  # type: ignore[attr-defined]
@@ -196,26 +208,51 @@ class MessageAppender:
             self.refresh()
         else:
             self.append = self._slow  # type: ignore[method-assign]
+            self.append_pair = self._slow_pair  # type: ignore[method-assign]
             self.sync = self.refresh = _nothing  # type: ignore[method-assign]
             self.close_chunk = self._close_chunk_slow  # type: ignore[method-assign]
 
     def _slow(self, cid: int, log_ns: int, data: bytes) -> None:
         self._writer.add_message(cid, log_ns, data, log_ns)
 
-    def append(self, cid: int, log_ns: int, data: bytes) -> None:
-        """One message on channel `cid`, log and publish time `log_ns`, sequence 0."""
+    def _slow_pair(self, cid: int, data: bytes, cid2: int, data2: bytes, log_ns: int) -> None:
+        self._writer.add_message(cid, log_ns, data, log_ns)
+        self._writer.add_message(cid2, log_ns, data2, log_ns)
+
+    def append_pair(self, cid: int, data: bytes, cid2: int, data2: bytes, log_ns: int) -> None:
+        """`append(cid, log_ns, data)` then `append(cid2, log_ns, data2)` in one call (a
+        frame and its decoded JSON: the worker's every frame)."""
         pending = self._pending
-        if not pending:
-            self._t0 = self._t1 = log_ns
-        elif log_ns < self._t0:
-            self._t0 = log_ns
-        elif log_ns > self._t1:
-            self._t1 = log_ns
         buf = self._buf
         index = pending.get(cid)
         if index is None:
             index = pending[cid] = []
         index.append((log_ns, buf.tell()))
+        buf.write(_pack_message_head(_OPCODE_MESSAGE, _MESSAGE_FIELDS_BYTES + len(data), cid, 0,
+                                     log_ns, log_ns) + data)  # fmt: skip
+        at = buf.tell()
+        if at > self._chunk_size:  # as mcap's writer: the chunk may close between the two
+            self.close_chunk()  # (a new chunk buffer and a new pending dict)
+            buf, pending = self._buf, self._pending
+            at = buf.tell()
+        index = pending.get(cid2)
+        if index is None:
+            index = pending[cid2] = []
+        index.append((log_ns, at))
+        buf.write(_pack_message_head(_OPCODE_MESSAGE, _MESSAGE_FIELDS_BYTES + len(data2), cid2,
+                                     0, log_ns, log_ns) + data2)  # fmt: skip
+        if buf.tell() > self._chunk_size:
+            self.close_chunk()
+
+    def append(self, cid: int, log_ns: int, data: bytes) -> None:
+        """One message on channel `cid`, log and publish time `log_ns`, sequence 0 (the time
+        bounds are taken from the index entries at `sync`)."""
+        buf = self._buf
+        at = buf.tell()
+        index = self._pending.get(cid)
+        if index is None:
+            index = self._pending[cid] = []
+        index.append((log_ns, at))
         buf.write(_pack_message_head(_OPCODE_MESSAGE, _MESSAGE_FIELDS_BYTES + len(data), cid, 0,
                                      log_ns, log_ns) + data)  # fmt: skip
         if buf.tell() > self._chunk_size:
@@ -227,7 +264,8 @@ class MessageAppender:
         pending = self._pending
         if not pending:
             return
-        t0, t1 = self._t0, self._t1
+        t0 = min(min(entries) for entries in pending.values())[0]
+        t1 = max(max(entries) for entries in pending.values())[0]
         n = 0
         st = self._stats
         chunk = self._chunk
@@ -345,6 +383,10 @@ class RecordingSink:
         self._truth_link: tuple[str, str] | None = None
         self._truth_frames: TruthFromFrames | None = None
         self._decoded_routes: dict[str, tuple[int, str]] = {}  # see _decoded_route
+        # MAVLink 2 message id bytes -> FrameJson (values, json, decoded cid, topic, msgid,
+        # encode), or _UNKNOWN_TYPE
+        self._frame_kinds: dict[bytes, tuple] = {}
+        self._internals_routes: dict[str, tuple[int, str]] = {}  # see _internals_topic
         self._json_channels: dict[str, int] = {}
         self._home: tuple[float, float, float] | None = None
         self.counts: dict[str, int] = defaultdict(int)
@@ -433,15 +475,19 @@ class RecordingSink:
         (which the recorder never produces) ends the buffer as one op error.
 
         The worker's hottest loop (every frame of the flight): what `_mavlink` does, with the
-        channels and topics of each frame channel and message type looked up once."""
+        channels of each frame channel looked up once, and each MAVLink 2 frame of a known
+        type checked, unpacked and encoded to its decoded JSON by its type's `FrameJson` (the
+        truth link's HIL frames feed `TruthFromFrames` from the same unpack); anything else
+        takes `_decode_frame`, the pymavlink-backed decoder."""
         unpack = FRAME_HEADER.unpack_from
         head = FRAME_HEADER.size
         routes = self._frame_routes
-        decoded = self._decoded_routes
+        kinds = self._frame_kinds
         append = self._append
+        append_pair = self._appender.append_pair
         counts = self.counts
-        decode_frame = self._decoder.decode
         base_ns = self.start_epoch_ns
+        truth_ids = TRUTH_MSG_IDS
         end = len(records)
         at = 0
         while at < end:
@@ -459,31 +505,88 @@ class RecordingSink:
                     route = self._frame_route(fcid)
                 raw_cid, raw_topic, link, direction, truth = route
                 log_ns = base_ns + time_us * 1000
+                kind = kinds.get(raw[7:10]) if n >= 12 and raw[0] == _MAGIC_V2 else None
+                if decode and kind and (truth is None or kind[4] not in truth_ids):
+                    try:  # the common case: the frame and its JSON in one go
+                        data = kind[5](raw, link, direction)
+                    except Exception:  # never the raw frame lost: see _decode_frame's verdict
+                        data = None
+                    if data is not None:
+                        append_pair(raw_cid, raw, kind[2], data, log_ns)
+                        counts[raw_topic] += 1
+                        counts[kind[3]] += 1
+                        continue
                 append(raw_cid, log_ns, raw)
                 counts[raw_topic] += 1
-                if truth is not None:
-                    self._truth_frame(truth, raw)
                 if not decode:
+                    if truth is not None:
+                        self._truth_frame(truth, raw)
                     self.shed_decoded += 1
                     continue
-                try:
-                    name, fields = decode_frame(raw)
-                except FrameDecodeError:
+                if kind is _UNKNOWN_TYPE:  # an id this dialect lacks: pymavlink fails it too
                     self.decode_errors += 1
                     continue
-                target = decoded.get(name)
-                if target is None:
-                    if not has_message_schema(name):  # e.g. UNKNOWN_436: not in the dialect
-                        self.decode_errors += 1
-                        continue
-                    target = self._decoded_route(name)
-                header = fields["header"]
-                header["link"] = link
-                header["direction"] = direction
-                append(target[0], log_ns, dumps(fields))
-                counts[target[1]] += 1
+                data = None
+                if kind is not None and truth is not None and kind[4] in truth_ids:
+                    values = kind[0](raw)  # the truth reader takes the same unpacked values
+                    if values is not None:
+                        self._truth_values(truth, kind[4], values)
+                        data = kind[1](values, link, direction)
+                if data is None:  # not lean: MAVLink 1, a new type, a bad CRC or length, ...
+                    self._decode_frame(raw, link, direction, log_ns, truth)
+                    continue
+                append(kind[2], log_ns, data)
+                counts[kind[3]] += 1
             except Exception as exc:
                 self._op_failed(exc)
+
+    def _decode_frame(
+        self, raw: bytes, link: str, direction: str, log_ns: int, truth: TruthFromFrames | None
+    ) -> None:
+        """A frame that has no lean `FrameJson` route yet: its truth (on the truth link) and
+        decoded JSON the reference way (`FrameDecoder`, pymavlink for anything not lean). The
+        first frame of a type that `FrameJson` takes makes that type's route."""
+        if truth is not None:
+            self._truth_frame(truth, raw)
+        try:
+            name, fields = self._decoder.decode(raw)
+        except FrameDecodeError:
+            self.decode_errors += 1
+            self._note_unknown_type(raw)
+            return
+        target = self._decoded_routes.get(name)
+        if target is None:
+            if not has_message_schema(name):  # e.g. UNKNOWN_436: not in the dialect
+                self.decode_errors += 1
+                self._note_unknown_type(raw)
+                return
+            target = self._decoded_route(name)
+        header = fields["header"]
+        header["link"] = link
+        header["direction"] = direction
+        self._append(target[0], log_ns, dumps(fields))
+        self.counts[target[1]] += 1
+        if len(raw) >= 12 and raw[0] == _MAGIC_V2 and raw[7:10] not in self._frame_kinds:
+            lean = FrameJson.build(int.from_bytes(raw[7:10], "little"))
+            if lean is not None and lean.values(raw) is not None:  # the lean path takes it
+                self._frame_kinds[raw[7:10]] = (
+                    lean.values, lean.json, *target, lean.msgid, lean.encode
+                )  # fmt: skip
+
+    def _note_unknown_type(self, raw: bytes) -> None:
+        """A MAVLink 2 frame whose message id the dialect lacks fails to decode whatever its
+        bytes: later frames of that id are counted as decode errors at once."""
+        if len(raw) >= 12 and raw[0] == _MAGIC_V2 and not has_message_id(raw[7:10]):
+            self._frame_kinds[raw[7:10]] = _UNKNOWN_TYPE
+
+    def _truth_values(self, reader: TruthFromFrames, msg_id: int, values: tuple) -> None:
+        """`_truth_frame` for a frame `FrameJson` has checked and unpacked."""
+        try:
+            sample = reader.feed_values(msg_id, values)
+            if sample is not None:
+                self._truth(*sample)
+        except Exception as exc:
+            self._op_failed(exc)
 
     def _frame_route(self, fcid: int) -> tuple[int, str, str, str, TruthFromFrames | None]:
         """(raw channel id, raw topic, link, direction, truth reader or None) of an OP_CHANNEL
@@ -600,20 +703,37 @@ class RecordingSink:
         values = orjson.loads(blob)
         if not isinstance(values, dict):
             raise TypeError("internals: values must be a JSON object")
+        routes = self._internals_routes
+        append = self._append
+        counts = self.counts
         scalars = {}
         for name, value in values.items():
-            if isinstance(value, dict):
-                self._internals_topic(name, log_ns, value)
+            if type(value) is dict:
+                route = routes.get(name)
+                if route is None:
+                    self._internals_topic(name, log_ns, value)
+                else:
+                    append(route[0], log_ns, dumps(value))
+                    counts[route[1]] += 1
             else:
                 scalars[name] = value
-        self._internals_topic("state", log_ns, scalars)
+        route = routes.get("state")
+        if route is None:
+            self._internals_topic("state", log_ns, scalars)
+        else:
+            append(route[0], log_ns, dumps(scalars))
+            counts[route[1]] += 1
 
     def _internals_topic(self, name: str, log_ns: int, value: dict) -> None:
+        """One topic of a snapshot, its name checked; once written, its (channel id, topic)
+        is kept in `_internals_routes`, so later snapshots write it with no checks."""
         try:
             if not name.strip("/") or any(c.isspace() for c in name):
                 raise ValueError(f"controller name must be a non-empty topic name, got {name!r}")
-            name = name.strip("/")
-            self._json_value(f"/fcu/{name}", f"quadsitl.fcu.{name}", log_ns, dumps(value))
+            clean = name.strip("/")
+            topic = f"/fcu/{clean}"
+            self._json_value(topic, f"quadsitl.fcu.{clean}", log_ns, dumps(value))
+            self._internals_routes[name] = (self._json_channels[topic], topic)
         except Exception as exc:  # one bad topic never loses the others
             self._op_failed(exc)
 
@@ -667,21 +787,23 @@ class RecordingSink:
             q_enu = frames.quat_ned_frd_to_enu_flu(q)
         except (ValueError, TypeError):
             return  # truth JSON is kept; no Foxglove pose for an invalid attitude
-        stamp = fox.time_ns_to_stamp(log_ns)
-        self._write_json(
-            "/tf",
-            "foxglove.FrameTransform",
-            None,
-            log_ns,
-            fox.frame_transform(stamp, WORLD_FRAME, BODY_FRAME, pos_enu, q_enu),
+        # the three Foxglove messages as fox.frame_transform / pose_in_frame / location_fix
+        # with dumps would write them (`_TF_JSON`...: their JSON with the numbers left out),
+        # the numbers encoded by one orjson call: 100 Hz in the worker (bench_logs)
+        sec, nsec = divmod(log_ns, 1_000_000_000)
+        e, n, u = pos_enu
+        w, x, y, z = q_enu
+        parts = tuple(dumps((sec, nsec, e, n, u, x, y, z, w))[1:-1].split(b","))
+        cid = self._json_channels.get("/tf") or self._json_channel(
+            "/tf", "foxglove.FrameTransform", None
         )
-        self._write_json(
-            "/sim/pose",
-            "foxglove.PoseInFrame",
-            None,
-            log_ns,
-            fox.pose_in_frame(stamp, WORLD_FRAME, pos_enu, q_enu),
+        self._append(cid, log_ns, _TF_JSON % parts)
+        self.counts["/tf"] += 1
+        cid = self._json_channels.get("/sim/pose") or self._json_channel(
+            "/sim/pose", "foxglove.PoseInFrame", None
         )
+        self._append(cid, log_ns, _POSE_JSON % parts)
+        self.counts["/sim/pose"] += 1
         if "lat_deg" in values and "lon_deg" in values:
             lat, lon = float(values["lat_deg"]), float(values["lon_deg"])
             alt = float(values.get("alt_amsl_m", values.get("alt_m", math.nan)))
@@ -689,13 +811,12 @@ class RecordingSink:
             lat, lon, alt = frames.ned_to_geodetic(pos, *self._home)
         else:
             return
-        self._write_json(
-            "/sim/fix",
-            "foxglove.LocationFix",
-            None,
-            log_ns,
-            fox.location_fix(stamp, BODY_FRAME, lat, lon, alt),
+        cid = self._json_channels.get("/sim/fix") or self._json_channel(
+            "/sim/fix", "foxglove.LocationFix", None
         )
+        fix = (parts[0], parts[1], *dumps((lat, lon, alt))[1:-1].split(b","))
+        self._append(cid, log_ns, _FIX_JSON % fix)
+        self.counts["/sim/fix"] += 1
 
     # -- lifecycle ----------------------------------------------------------------------
     def flush(self) -> None:
@@ -739,6 +860,34 @@ class RecordingSink:
             "path": os.fspath(self.path),
         }
 
+
+def _stamped_json(*items: bytes) -> bytes:
+    """A %-template of a Foxglove message's JSON: its timestamp's sec and nsec, then `items`
+    (JSON text, ``%b`` where a number goes). %-signs of names are escaped."""
+    return b'{"timestamp":{"sec":%b,"nsec":%b},' + b"".join(items) + b"}"
+
+
+def _name(text: str) -> bytes:
+    return orjson.dumps(text).replace(b"%", b"%%")
+
+
+#: What dumps(fox.frame_transform(stamp, WORLD_FRAME, BODY_FRAME, (x, y, z), (w, x, y, z)))
+#: writes, the numbers (sec, nsec, x, y, z, qx, qy, qz, qw) left out as %b
+#: (tests/unit/logs/test_sink_lean.py compares them over random values).
+_TF_JSON = _stamped_json(
+    b'"parent_frame_id":', _name(WORLD_FRAME), b',"child_frame_id":', _name(BODY_FRAME),
+    b',"translation":{"x":%b,"y":%b,"z":%b},"rotation":{"x":%b,"y":%b,"z":%b,"w":%b}',
+)  # fmt: skip
+#: dumps(fox.pose_in_frame(stamp, WORLD_FRAME, position, q)), the same numbers as `_TF_JSON`.
+_POSE_JSON = _stamped_json(
+    b'"frame_id":', _name(WORLD_FRAME),
+    b',"pose":{"position":{"x":%b,"y":%b,"z":%b},"orientation":{"x":%b,"y":%b,"z":%b,"w":%b}}',
+)  # fmt: skip
+#: dumps(fox.location_fix(stamp, BODY_FRAME, lat, lon, alt)): sec, nsec, lat, lon, alt.
+_FIX_JSON = _stamped_json(
+    b'"frame_id":', _name(BODY_FRAME), b',"latitude":%b,"longitude":%b,"altitude":%b',
+    b',"position_covariance":[' + b",".join([b"0.0"] * 9) + b'],"position_covariance_type":0',
+)  # fmt: skip
 
 _EVENT_SCHEMA: dict[str, Any] = {
     "title": "quadsitl.Event",

@@ -26,6 +26,8 @@ from typing import Any
 from fastcrc.crc16 import mcrf4xx
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from logs.mavlink_json import VALUES_HEAD
+
 _MAGIC_V2 = 0xFD
 _HEADER_V2 = 10
 _SENSOR = mavlink.MAVLink_hil_sensor_message
@@ -39,6 +41,8 @@ assert _STATE.unpacker.format.startswith("<Q4ffffiii")
 assert _ARRAY.unpacker.format == "<QH10s58f"
 _ARRAY_DATA_LEN = 58
 _CRC_EXTRA = {m.id: bytes((m.crc_extra,)) for m in (_SENSOR, _STATE, _ARRAY)}  # mcrf4xx data
+#: Message ids `TruthFromFrames` reads: HIL_SENSOR, HIL_STATE_QUATERNION, DEBUG_FLOAT_ARRAY.
+TRUTH_MSG_IDS = frozenset(_CRC_EXTRA)
 
 
 def _payload(raw: bytes, size: int) -> bytes:
@@ -106,6 +110,26 @@ class TruthFromFrames:
         isfinite = math.isfinite
         if all(isfinite(x) for x in v[1:8]):  # the fcu drops a non-finite attitude or rate
             self._lla = (v[8] * 1e-7, v[9] * 1e-7, v[10] * 1e-3)
+        return None
+
+    def feed_values(self, msg_id: int, values: tuple) -> tuple[int, dict[str, Any]] | None:
+        """`feed` for a frame already checked and unpacked by `logs.mavlink_json.FrameJson`
+        (``values``: its `FrameJson.values` tuple, `VALUES_HEAD` header items then the fields
+        in wire order), so the recorder's worker checks and unpacks each HIL frame once for its
+        decoded JSON and its truth. Same result as `feed` of that frame."""
+        if msg_id == _SENSOR.id:
+            if self._array is None:
+                self._lla = None  # a step without a TRUTH array: nothing to record
+                return None
+            return self._step_end()
+        h = VALUES_HEAD
+        if msg_id == _ARRAY.id:  # time_usec, array_id, name, data[58]
+            if values[h + 2].split(b"\x00", 1)[0] == self._name:
+                self._array = (values[h], values[h + 3 :])
+        elif msg_id == _STATE.id:  # time_usec, q[4], p, q, r, lat, lon, alt, ...
+            isfinite = math.isfinite
+            if all(isfinite(x) for x in values[h + 1 : h + 8]):
+                self._lla = (values[h + 8] * 1e-7, values[h + 9] * 1e-7, values[h + 10] * 1e-3)
         return None
 
     def _step_end(self) -> tuple[int, dict[str, Any]] | None:

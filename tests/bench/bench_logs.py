@@ -139,19 +139,46 @@ def test_frame_decode_lean_vs_pymavlink():
             mavlink.MAVLink_statustext_message(6, b"EKF3 IMU0 is using GPS", 0, 0),
         )
     ]
+    from logs.mavlink_json import FrameJson
+    from logs.sink import dumps
+
     decoder = FrameDecoder()
-    best = {"pymavlink": float("inf"), "lean": float("inf")}
+    kinds = {raw[7] | raw[8] << 8 | raw[9] << 16: None for raw in frames}
+    kinds = {msgid: FrameJson.build(msgid) for msgid in kinds}
+    pairs = [(kinds[raw[7] | raw[8] << 8 | raw[9] << 16].encode, raw) for raw in frames]
+
+    def dict_then_dumps(raw: bytes) -> bytes:  # what the sink wrote before FrameJson
+        _name, fields = decoder.decode(raw)
+        fields["header"]["link"] = "hil"
+        fields["header"]["direction"] = "rx"
+        return dumps(fields)
+
+    best = {"pymavlink": float("inf"), "lean": float("inf"), "json": float("inf"),
+            "frame_json": float("inf")}  # fmt: skip
     reps = 4000
     for _ in range(5):
-        for name, decode in (("pymavlink", decoder.decode_pymavlink), ("lean", decoder.decode)):
-            t0 = time.perf_counter()
+        for name, decode in (("pymavlink", decoder.decode_pymavlink), ("lean", decoder.decode),
+                             ("json", dict_then_dumps)):  # fmt: skip
+            t0 = time.thread_time()
             for _ in range(reps):
                 for raw in frames:
                     decode(raw)
-            best[name] = min(best[name], (time.perf_counter() - t0) / (reps * len(frames)) * 1e6)
+            best[name] = min(best[name], (time.thread_time() - t0) / (reps * len(frames)) * 1e6)
+        t0 = time.thread_time()
+        for _ in range(reps):
+            for encode, raw in pairs:
+                encode(raw, "hil", "rx")
+        best["frame_json"] = min(
+            best["frame_json"], (time.thread_time() - t0) / (reps * len(frames)) * 1e6
+        )
+    assert all(encode(raw, "hil", "rx") == dict_then_dumps(raw) for encode, raw in pairs)
     print(
         f"\nframe -> JSON-ready dict: pymavlink {best['pymavlink']:.2f} µs, lean "
         f"{best['lean']:.2f} µs per frame ({best['pymavlink'] / best['lean']:.1f}x)"
+    )
+    print(
+        f"frame -> decoded JSON bytes (CPU per frame): lean dict + orjson {best['json']:.2f} µs, "
+        f"FrameJson.encode {best['frame_json']:.2f} µs ({best['json'] / best['frame_json']:.1f}x)"
     )
 
 

@@ -3,6 +3,17 @@
 Everything waits in *sim* time, read from the vehicle's own telemetry (`time_boot_ms`), with a
 wall-clock guard only against hangs — the ArduPilot autotest way. Ports are picked free per
 stack so tests can run side by side.
+
+At `--speed max` the stack runs 20-25x real time on 2 shared cores, so this client can be
+descheduled for a fraction of a wall second and find sim seconds of telemetry queued (the fcu's
+TCP server never drops frames). Two rules keep the waits honest then:
+- the link is read in large chunks and parsed with pymavlink's `parse_buffer` (every frame
+  decoded, none dropped), not one `recv` per frame header and body as `mavutil.recv_match` does:
+  catching up on a backlog costs ~20 µs per message (mavutil's reads: ~70);
+- a wait starts from the newest sim time on the wire (`catch_up()`: what the socket holds now is
+  parsed and queued), not from the last message the test looked at, so a reply that sits behind
+  a backlog is still "within N s of sim time" of the request, and `run_for(s)` runs `s` of the
+  stack's time past the moment it is called.
 """
 
 from __future__ import annotations
@@ -23,6 +34,8 @@ from pymavlink import mavutil
 
 REPO = Path(__file__).resolve().parents[2]
 WALL_GUARD_S = 240.0  # no e2e wait may hang longer than this, whatever the sim time
+READ_BYTES = 1 << 16  # one socket read: a TCP chunk, or one UDP datagram
+CATCH_UP_BYTES = 1 << 20  # at most this much is read ahead in one `catch_up()`
 MODES = {"STABILIZE": 0, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9,
          "POSHOLD": 16, "BRAKE": 17}  # fmt: skip
 
@@ -122,15 +135,25 @@ class Stack:
 
 
 class Vehicle:
-    """Thin pymavlink driver with sim-time waits (time from GLOBAL_POSITION_INT/ATTITUDE)."""
+    """Thin pymavlink driver with sim-time waits (time from the telemetry's `time_boot_ms`).
+
+    `conn` is a `mavutil` TCP or UDP connection: it sends (`conn.mav.*_send`, `conn.write`) and
+    its socket is read here, in chunks, into a queue of decoded messages; `recv()` hands them out
+    in order. `sim_time_s` is the newest time among the messages handed out (the test's view),
+    `wire_time_s` the newest among those read off the link (>= `sim_time_s`; as fresh as the
+    last read: `catch_up()` reads what the socket holds now).
+    """
 
     def __init__(self, conn) -> None:
         self.conn = conn
         self.sim_time_s = 0.0
+        self.wire_time_s = 0.0
         self.last: dict[str, object] = {}
         self.texts: list[str] = []
         self.target_system = 1
         self.target_component = 1
+        self._queue: deque = deque()
+        self._stream = isinstance(conn, mavutil.mavtcp)
 
     # -- receiving ---------------------------------------------------------------------------
     def _note(self, msg) -> None:
@@ -142,10 +165,51 @@ class Vehicle:
         if kind == "STATUSTEXT":
             self.texts.append(msg.text)
 
+    def _read(self, timeout_s: float) -> None:
+        """Parse everything the socket holds into the queue, waiting up to `timeout_s` (wall)
+        for the first bytes when it holds none."""
+        conn = self.conn
+        total = 0
+        while total < CATCH_UP_BYTES:
+            data = conn.recv(READ_BYTES)
+            if not data:
+                if total or timeout_s <= 0.0 or not conn.select(timeout_s):
+                    return
+                timeout_s = 0.0  # readable now: read it; nothing at all means the peer closed
+                data = conn.recv(READ_BYTES)
+                if not data:
+                    if self._stream:
+                        raise StackError("the vehicle closed the TCP link")
+                    return  # UDP: an ICMP "port unreachable", not data
+            total += len(data)
+            if conn.first_byte:
+                conn.auto_mavlink_version(data)  # mavutil's switch to MAVLink 2 on a 0xFD
+            msgs = conn.mav.parse_buffer(data)
+            if not msgs:
+                continue
+            wire_ms = None
+            for msg in msgs:
+                t_ms = getattr(msg, "time_boot_ms", None)
+                if t_ms is not None and (wire_ms is None or t_ms > wire_ms):
+                    wire_ms = t_ms
+            if wire_ms is not None and wire_ms / 1000.0 > self.wire_time_s:
+                self.wire_time_s = wire_ms / 1000.0
+            self._queue.extend(msgs)
+
+    def catch_up(self) -> float:
+        """Read what the link holds now (queued for `recv`, nothing skipped) and return the
+        newest sim time on the wire: the stack's time as close as this client can know it."""
+        self._read(0.0)
+        return max(self.wire_time_s, self.sim_time_s)
+
     def recv(self, timeout_s: float = 5.0):
-        msg = self.conn.recv_match(blocking=True, timeout=timeout_s)
-        if msg is not None:
-            self._note(msg)
+        """The next message (in link order), waiting up to `timeout_s` of wall time; or None."""
+        if not self._queue:
+            self._read(timeout_s)
+            if not self._queue:
+                return None
+        msg = self._queue.popleft()
+        self._note(msg)
         return msg
 
     def wait_heartbeat(self, timeout_s: float = 30.0):
@@ -158,7 +222,9 @@ class Vehicle:
         raise StackError("no heartbeat from the vehicle")
 
     def wait_message(self, kind: str, timeout_sim_s: float = 10.0, condition=None):
-        start = self.sim_time_s
+        """The first `kind` (matching `condition`) from now on in link order, before the stream
+        passes `timeout_sim_s` beyond the stack's time at the call."""
+        end = self.catch_up() + timeout_sim_s
         wall_deadline = time.monotonic() + WALL_GUARD_S
         while time.monotonic() < wall_deadline:
             msg = self.recv(2.0)
@@ -166,13 +232,14 @@ class Vehicle:
                 continue
             if msg.get_type() == kind and (condition is None or condition(msg)):
                 return msg
-            if self.sim_time_s - start > timeout_sim_s:
+            if self.sim_time_s > end:
                 break
         raise StackError(f"no {kind} within {timeout_sim_s} s of sim time; texts: {self.texts}")
 
     def run_for(self, sim_s: float) -> None:
-        """Keep reading telemetry until `sim_s` of sim time have passed."""
-        end = self.sim_time_s + sim_s
+        """Keep reading telemetry until the stream is `sim_s` of sim time past the stack's time
+        at the call (so what was sent before the call has had `sim_s` to act)."""
+        end = self.catch_up() + sim_s
         wall_deadline = time.monotonic() + WALL_GUARD_S
         while self.sim_time_s < end:
             if time.monotonic() > wall_deadline:
@@ -180,14 +247,9 @@ class Vehicle:
             self.recv(2.0)
 
     # -- commands ----------------------------------------------------------------------------
-    def command(self, command: int, *params: float, timeout_sim_s: float = 60.0) -> int:
-        """COMMAND_LONG, then its COMMAND_ACK's result.
-
-        The timeout is in this client's view of sim time, which at --speed max can lag the
-        stack by many sim seconds (the TCP server keeps a backlog rather than dropping frames,
-        and this process shares 2 cores with the lockstep pair and the recorder): the ACK comes
-        after that backlog. A fresh-clone CI run once read 5 s of it before the ACK to an RTL.
-        """
+    def command(self, command: int, *params: float, timeout_sim_s: float = 5.0) -> int:
+        """COMMAND_LONG, then its COMMAND_ACK's result (within `timeout_sim_s` of the stack's
+        sim time at the send, however much telemetry this client still had to read)."""
         p = [*params, *([0.0] * (7 - len(params)))]
         self.conn.mav.command_long_send(self.target_system, self.target_component, command, 0, *p)
         ack = self.wait_message(
@@ -229,11 +291,12 @@ class Vehicle:
     def wait_rel_alt_m(
         self, lo: float, hi: float, *, minimum_duration_s: float = 0.0, timeout_sim_s: float = 60.0
     ) -> None:
-        """Until the relative altitude stays in [lo, hi] for `minimum_duration_s` of sim time."""
-        start = self.sim_time_s
+        """Until the relative altitude stays in [lo, hi] for `minimum_duration_s` of sim time
+        (within `timeout_sim_s` of the stack's time at the call)."""
+        end = self.catch_up() + timeout_sim_s
         inside_since = None
         wall_deadline = time.monotonic() + WALL_GUARD_S
-        while self.sim_time_s - start <= timeout_sim_s and time.monotonic() < wall_deadline:
+        while self.sim_time_s <= end and time.monotonic() < wall_deadline:
             msg = self.recv(2.0)
             if msg is None or msg.get_type() != "GLOBAL_POSITION_INT":
                 continue

@@ -26,20 +26,29 @@ pytestmark = pytest.mark.e2e
 
 
 class BeatingVehicle(Vehicle):
-    """A GCS that sends its own HEARTBEAT every 0.5 s of sim time while `beating`."""
+    """A GCS that sends its own HEARTBEAT every 0.5 s of sim time while `beating`.
+
+    It beats on the newest sim time on the wire (`catch_up()`), not on the last message the
+    test looked at, so its beats follow the stack's clock even while the test works through
+    queued telemetry. `last_beat_s` is that time at the last beat sent: the fcu heard it at
+    this sim time or later.
+    """
 
     def __init__(self, conn, *extra_gcs) -> None:
         super().__init__(conn)
         self.beating = True
+        self.last_beat_s = float("nan")
         self.critical: list[str] = []  # CRITICAL-or-worse STATUSTEXTs, in order
         self.extra_gcs = list(extra_gcs)  # other connections that keep beating regardless
         self._next_beat_s = 0.0
 
     def recv(self, timeout_s: float = 5.0):
-        if self.sim_time_s >= self._next_beat_s:
-            self._next_beat_s = self.sim_time_s + HEARTBEAT_PERIOD_S
+        now_s = self.catch_up()
+        if now_s >= self._next_beat_s:
+            self._next_beat_s = now_s + HEARTBEAT_PERIOD_S
             if self.beating:
                 self.conn.mav.heartbeat_send(_M.MAV_TYPE_GCS, _M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                self.last_beat_s = now_s
             for other in self.extra_gcs:
                 other.mav.heartbeat_send(_M.MAV_TYPE_GCS, _M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         return super().recv(min(timeout_s, 0.5))
@@ -84,10 +93,7 @@ def connect(stack: Stack, source_system: int) -> BeatingVehicle:
 
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory):
-    # Paced, not --speed max: this GCS beats on its own view of sim time, and at max speed
-    # that view can lag the stack by seconds (CI saw a GCS failsafe 1.75 s into a 2 s timeout).
-    # At 4x the client keeps up, so a heartbeat gap the fcu sees is one the test made.
-    s = Stack(tmp_path_factory.mktemp("failsafes"), speed="4").start()
+    s = Stack(tmp_path_factory.mktemp("failsafes")).start()
     yield s
     s.stop()
 
@@ -104,9 +110,12 @@ def test_gcs_heartbeat_loss_triggers_rtl_only_for_sysid_mygcs(stack):
         v.take_off(3.0)
         v.critical.clear()
         v.beating = False
-        t_lost = v.sim_time_s
-        hb = v.wait_mode("RTL", timeout_sim_s=6.0)
-        assert v.sim_time_s - t_lost >= 2.0, "failsafe before FS_GCS_TIMEOUT"
+        t_last_beat = v.last_beat_s  # the fcu heard SYSID_MYGCS last at this sim time or later
+        v.wait_mode("RTL", timeout_sim_s=6.0)
+        # The RTL heartbeat carries no time: the next ATTITUDE (10 Hz) was built after it.
+        after_s = v.wait_message("ATTITUDE", 1.0).time_boot_ms / 1000.0
+        quiet_s = after_s - t_last_beat
+        assert quiet_s >= 2.0, f"failsafe before FS_GCS_TIMEOUT: {quiet_s:.2f} s after the beat"
         assert "GCS Failsafe" in v.critical
         hb = v.wait_message("HEARTBEAT", 2.0, condition=lambda m: m.get_srcComponent() == 1)
         assert hb.system_status == _M.MAV_STATE_CRITICAL

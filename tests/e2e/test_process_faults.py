@@ -74,10 +74,10 @@ def _child_pid(stack: Stack, module: str) -> int:
     raise StackError(f"no {module} child of the launcher")
 
 
-def _wait(conn, predicate, what: str, wall_s: float = GUARD_S):
+def _wait(v: Vehicle, predicate, what: str, wall_s: float = GUARD_S):
     deadline = time.monotonic() + wall_s
     while time.monotonic() < deadline:
-        msg = conn.recv_match(blocking=True, timeout=0.5)
+        msg = v.recv(0.5)
         if msg is not None and predicate(msg):
             return msg
     raise StackError(f"no {what} within {wall_s} s of wall time")
@@ -119,24 +119,24 @@ def test_sim_killed_mid_hover_is_restarted_and_the_fcu_restarts_cleanly_on_the_g
         sim_pid = _child_pid(stack, "sim")
         os.kill(sim_pid, signal.SIGKILL)
         t_kill = time.monotonic()
-        lost = _wait(v.conn, _is_text("Sim link lost"), "'Sim link lost'")
+        lost = _wait(v, _is_text("Sim link lost"), "'Sim link lost'")
         assert lost.severity == _M.MAV_SEVERITY_CRITICAL
-        _wait(v.conn, _is_text("Sim link restored"), "'Sim link restored'")
+        _wait(v, _is_text("Sim link restored"), "'Sim link restored'")
         wall_restored_s = time.monotonic() - t_kill
         line = _wait_output(stack, "quadsitl: sim exited with code -9 at ")
         assert line.rstrip().endswith(f"restarting (1), pid {_child_pid(stack, 'sim')}"), line
         assert _child_pid(stack, "sim") != sim_pid
         _wait_output(stack, "fcu: sim time went back (sim restarted): rebooting the core")
         # a new world: its clock started again, and it advances
-        first = _wait(v.conn, _from_autopilot("ATTITUDE"), "attitude after restore")
+        first = _wait(v, _from_autopilot("ATTITUDE"), "attitude after restore")
         assert first.time_boot_ms < before
         later = _wait(
-            v.conn,
+            v,
             lambda m: _from_autopilot("ATTITUDE")(m) and m.time_boot_ms > first.time_boot_ms + 2000,
             "sim time advancing in the new world",
         )
-        hb = _wait(v.conn, _from_autopilot("HEARTBEAT"), "heartbeat after restore")
-        pos = _wait(v.conn, _from_autopilot("GLOBAL_POSITION_INT"), "position after restore")
+        hb = _wait(v, _from_autopilot("HEARTBEAT"), "heartbeat after restore")
+        pos = _wait(v, _from_autopilot("GLOBAL_POSITION_INT"), "position after restore")
         print(
             f"\nsim SIGKILL at {before / 1000:.2f} s sim -> restored after {wall_restored_s:.2f} s "
             f"wall; new world at {first.time_boot_ms / 1000:.2f} s, "

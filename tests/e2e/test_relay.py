@@ -216,12 +216,12 @@ def test_commands_complete_with_retries_and_duplicated_packets_never_act_twice(s
             result, n = gcs.command(cmd, *params)
             attempts.append(n)
             assert result == _M.MAV_RESULT_ACCEPTED, (cmd, params, result)
-        time.sleep(1.0)  # let the last STATUSTEXT/HEARTBEAT reach the watcher
     finally:
         stop.set()
         reader.join(5.0)
         gcs.close()
         out = relay.stop()
+    watcher.run_for(1.0)  # 1 s of sim past the last ACK: its STATUSTEXT/HEARTBEAT are read
     stats = relay.counters(out)
     print(f"\ncommand attempts {attempts} (mean {sum(attempts) / len(attempts):.2f})\n{out}")
     texts = watcher.texts

@@ -128,7 +128,7 @@ def test_stop_distance_is_what_a_jerk_limited_stop_covers(v, a):
     d = stop_distance_m(v, a, JERK, ACCEL)
     dt, s, vv, aa = 1e-4, 0.0, v, a
     # the same decision as the formula: ramp down unless ramping out alone already stops it
-    while vv > 0.0:
+    while vv > 0.0 or aa > 0.0:  # (still accelerating at rest moves it too)
         ramp_out_stops = aa < 0.0 and vv <= aa * aa / (2.0 * JERK)
         aa = min(0.0, aa + JERK * dt) if ramp_out_stops else max(-ACCEL, aa - JERK * dt)
         vv += aa * dt

@@ -10,6 +10,7 @@ frame of the hot HIL frames through pymavlink vs the lean codecs (`sim.hil_codec
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import signal
@@ -460,6 +461,24 @@ class _InProcessSim:
         self._readable.close()
 
 
+def _run_cycles(runtime, sinks, cycles: int, until=lambda: False, drain_s=None) -> None:
+    """Run the fcu runtime `cycles` control cycles (or until `until()`), reading the GCS sink
+    sockets every 10 passes so they never fill; the CPU of that reading is added to
+    `drain_s[0]` when given, so a bench can take it out of its figure."""
+    end, passes = runtime.cycles + cycles, 0
+    while runtime.cycles < end and not until():
+        runtime.run_once()
+        passes += 1
+        if passes % 10 == 0:
+            t0 = time.thread_time()
+            for s in sinks:
+                with contextlib.suppress(BlockingIOError):
+                    while True:
+                        s.recv(65536, socket.MSG_DONTWAIT)
+            if drain_s is not None:
+                drain_s[0] += time.thread_time() - t0
+
+
 def _attach_in_process_sim(runtime) -> _InProcessSim:
     """Put a kisilowski2020 sim (1200 Hz physics, 400 Hz HIL) behind `runtime`'s HIL link in
     this process, connected as a real sim would be; returns it."""
@@ -502,20 +521,7 @@ def test_fcu_runtime_cpu_per_cycle_around_autopilot_step_in_process(tmp_path):
     drain_s = [0.0]  # the bench's own reading of the GCS sockets, taken out of the figure
 
     def run(cycles: int, until=lambda: False) -> None:
-        end = runtime.cycles + cycles
-        passes = 0
-        while runtime.cycles < end and not until():
-            runtime.run_once()
-            passes += 1
-            if passes % 10 == 0:
-                t0 = time.thread_time()
-                for s in sinks:
-                    try:
-                        while True:
-                            s.recv(65536, socket.MSG_DONTWAIT)
-                    except BlockingIOError:
-                        pass
-                drain_s[0] += time.thread_time() - t0
+        _run_cycles(runtime, sinks, cycles, until, drain_s)
 
     ap = runtime.autopilot
     run(400 * 60, lambda: not ap.prearm_failures() and ap.status.health.horiz_pos_ok)
@@ -580,17 +586,7 @@ def test_fcu_per_cycle_gcs_hooks_cpu_in_process(tmp_path):
         entry[1] = wrapped[id(entry[1])]
 
     def run(cycles: int, until=lambda: False) -> None:
-        end, passes = runtime.cycles + cycles, 0
-        while runtime.cycles < end and not until():
-            runtime.run_once()
-            passes += 1
-            if passes % 10 == 0:
-                for s in sinks:
-                    try:
-                        while True:
-                            s.recv(65536, socket.MSG_DONTWAIT)
-                    except BlockingIOError:
-                        pass
+        _run_cycles(runtime, sinks, cycles, until)
 
     ap = runtime.autopilot
     run(400 * 60, lambda: not ap.prearm_failures() and ap.status.health.horiz_pos_ok)

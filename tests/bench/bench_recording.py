@@ -383,7 +383,7 @@ def test_fcu_recording_cost_by_part_in_process(tmp_path, monkeypatch):
 
     from fcu.app import FcuConfig, build_fcu
     from fcu.core import CopterMode
-    from tests.bench.bench_hil import _attach_in_process_sim, _free_udp_port
+    from tests.bench.bench_hil import _attach_in_process_sim, _free_udp_port, _run_cycles
 
     rounds = int(os.environ.get("QUADSITL_BENCH_ROUNDS", "60"))
     parts = ("off", "all", "discarding worker", "no-op frame taps", "no frame taps",
@@ -411,16 +411,7 @@ def test_fcu_recording_cost_by_part_in_process(tmp_path, monkeypatch):
             tap._next_internals_us = 1 << 62
         setups[part] = (runtime, recorder, _attach_in_process_sim(runtime), sinks)
 
-    def run(runtime, sinks, cycles: int, until=lambda: False) -> None:
-        end, passes = runtime.cycles + cycles, 0
-        while runtime.cycles < end and not until():
-            runtime.run_once()
-            passes += 1
-            if passes % 10 == 0:
-                for s in sinks:
-                    with contextlib.suppress(BlockingIOError):
-                        while True:
-                            s.recv(65536, socket.MSG_DONTWAIT)
+    run = _run_cycles
 
     for runtime, _rec, _sim, sinks in setups.values():
         ap = runtime.autopilot

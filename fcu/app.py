@@ -315,12 +315,11 @@ def build_fcu(cfg: FcuConfig, *, on_ready=None) -> tuple[FcuRuntime, object]:
         telemetry.esc_rpm_of = lambda: runtime_ref[0].decoder.esc_rpm
 
         def refresh(frame: SensorFrame) -> None:
-            # Registered before the protocols, so they all see this cycle's data.
+            # With a recorder only (see below). Registered before the protocols, so they all
+            # see this cycle's data.
             telemetry.on_frame(frame)
             decoder = runtime_ref[0].decoder
             esc_rpm = decoder.esc_rpm
-            if tap is None:
-                return
             if truth_by_recorder:
                 # the recorder takes the values from the HIL frames: only whether one came
                 # matters, so the array is not unpacked here (`tap.cycle` does not read it)
